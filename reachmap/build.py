@@ -1,0 +1,397 @@
+"""Build the inverse-reachability maps R_m and R_o of a robot on grids in B.
+
+Algorithm (per map layer: R_m, then R_o for each TROI radius)
+-------------------------------------------------------------
+1. Forward sampling: random collision-free arm configurations; each one whose flame axis
+   meets the ground near the EPMC band seeds the cell it hits (R_m), and each camera pose
+   seeds the cell its optical axis meets (R_o). The samples also fix the grid extent
+   ("everything the arm can reach") unless the grid config gives one.
+2. Continuation (flood fill): the seeded cells are solved with the batch IK of
+   :mod:`reachmap.ik`; then every infeasible cell next to a feasible one is solved from
+   its feasible neighbours' witnesses, best quality first, until no new cell is found. A
+   cell that failed is tried again whenever it gains a new feasible neighbour. R_o layer k
+   is also seeded with the witnesses of layer k-1.
+3. Every candidate witness is checked within joint limits by the solver, against the real
+   constraint at the cell *centre*, and (unless disabled) collision-free with coal; the
+   collision-free candidate of best quality is kept.
+
+Everything is deterministic for a given seed, so an interrupted build resumed from its
+checkpoints (one per layer) produces the same map as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from . import __version__
+from .config import GridConfig
+from .errors import ReachmapError
+from .ik import IKResult, solve_pointat_batch, solve_view_batch
+from .kinematics import fk_batch
+from .maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
+from .nsv import _area_ratio
+from .robot import RobotModel
+
+ProgressFn = Callable[[str, int, int, str], None]
+_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """How a map is built (stored in the map's ``config_json`` under ``build``)."""
+
+    grid: GridConfig = field(default_factory=GridConfig)
+    collision: bool = True  # reject witnesses in collision (coal)
+    seed: int = 0  # random seed of the forward samples
+    n_samples: int = 200_000  # forward samples (before collision filtering)
+    max_seeds: int = 8  # seeds per cell in continuation
+    margin: float = 0.15  # grid margin around the sampled reach [m]
+    pointat_iters: int = 40  # DLS iterations for EPMC
+    view_iters: int = 10  # ascent iterations for NSV
+    view_good: float = 0.05  # stop the NSV ascent at this quality
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["grid"] = self.grid.to_dict()
+        return d
+
+
+@dataclass
+class _Layer:
+    feasible: np.ndarray  # (nx, ny) bool
+    q: np.ndarray  # (nx, ny, nq)
+    quality: np.ndarray  # (nx, ny)
+    solves: int = 0
+    seconds: float = 0.0
+
+
+@nb.njit(cache=True, parallel=True)
+def _ratio_batch(T, pts, r, fx, fy, cx, cy, w, h):
+    n = T.shape[0]
+    out = np.empty(n)
+    for i in nb.prange(n):
+        out[i] = _area_ratio(T[i], fx, fy, cx, cy, w, h, pts[i, 0], pts[i, 1], r)
+    return out
+
+
+def _grid_axis(lo: float, hi: float, res: float) -> np.ndarray:
+    i0, i1 = math.floor(lo / res), math.ceil(hi / res)
+    return np.round(np.arange(i0, i1 + 1) * res, 9)
+
+
+def _cells_of(pts: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    res = x[1] - x[0]
+    i = np.floor((pts[:, 0] - x[0]) / res + 0.5).astype(np.int64)
+    j = np.floor((pts[:, 1] - y[0]) / res + 0.5).astype(np.int64)
+    ok = (i >= 0) & (i < len(x)) & (j >= 0) & (j < len(y))
+    return np.stack([i, j], 1), ok
+
+
+def _group_seeds(cells: np.ndarray, Q: np.ndarray, per_cell: int, shape) -> tuple:
+    """Unique cells and up to ``per_cell`` seed configurations for each."""
+    if len(cells) == 0:
+        return np.zeros((0, 2), np.int64), np.zeros((0, per_cell, Q.shape[1]))
+    key = cells[:, 0] * shape[1] + cells[:, 1]
+    order = np.argsort(key, kind="stable")
+    key, Qs = key[order], Q[order]
+    uniq, start, count = np.unique(key, return_index=True, return_counts=True)
+    seeds = np.full((len(uniq), per_cell, Q.shape[1]), np.nan)
+    for k in range(per_cell):
+        has = count > k
+        seeds[has, k] = Qs[start[has] + k]
+    return np.stack([uniq // shape[1], uniq % shape[1]], 1), seeds
+
+
+class _Flood:
+    """Continuation over one grid layer with a batch solver."""
+
+    def __init__(self, shape: tuple[int, int], nq: int,
+                 solve: Callable[[np.ndarray, np.ndarray], IKResult],
+                 collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int):
+        self.shape = shape
+        self.solve = solve
+        self.collide = collide
+        self.max_seeds = max_seeds
+        self.layer = _Layer(np.zeros(shape, bool), np.full(shape + (nq,), np.nan),
+                            np.full(shape, -np.inf))
+        self.seen = np.zeros(shape, np.int64)  # feasible-neighbour count at the last attempt
+
+    def attempt(self, cells: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """Solve cells from seeds; keep improvements. Returns the newly feasible mask (m,)."""
+        if len(cells) == 0:
+            return np.zeros(0, bool)
+        res = self.solve(cells, seeds)
+        self.layer.solves += int(np.isfinite(seeds[:, :, 0]).sum())
+        ok = res.ok.copy()
+        if self.collide is not None and ok.any():
+            col = self.collide(res.q[ok])
+            ok[ok] = ~col
+        qual = np.where(ok, res.quality, -np.inf)
+        best = np.argmax(qual, axis=1)
+        rows = np.arange(len(cells))
+        bq = qual[rows, best]
+        i, j = cells[:, 0], cells[:, 1]
+        better = bq > self.layer.quality[i, j]
+        new = better & ~self.layer.feasible[i, j]
+        ib, jb = i[better], j[better]
+        self.layer.feasible[ib, jb] = True
+        self.layer.quality[ib, jb] = bq[better]
+        self.layer.q[ib, jb] = res.q[rows[better], best[better]]
+        return new
+
+    def _neighbour_count(self) -> np.ndarray:
+        f = np.pad(self.layer.feasible, 1).astype(np.int64)
+        nx, ny = self.shape
+        c = np.zeros(self.shape, np.int64)
+        for di, dj in _NEIGHBOURS:
+            c += f[1 + di:1 + di + nx, 1 + dj:1 + dj + ny]
+        return c
+
+    def neighbour_seeds(self, cells: np.ndarray, include_self: bool = False) -> np.ndarray:
+        """Witnesses of the feasible neighbours of ``cells``, best quality first."""
+        nx, ny = self.shape
+        nq = self.layer.q.shape[2]
+        offs = ([(0, 0)] if include_self else []) + _NEIGHBOURS
+        Qn = np.full((len(cells), len(offs), nq), np.nan)
+        Sn = np.full((len(cells), len(offs)), -np.inf)
+        for k, (di, dj) in enumerate(offs):
+            i, j = cells[:, 0] + di, cells[:, 1] + dj
+            inb = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+            ii, jj = i[inb], j[inb]
+            f = self.layer.feasible[ii, jj]
+            idx = np.nonzero(inb)[0][f]
+            Qn[idx, k] = self.layer.q[ii[f], jj[f]]
+            Sn[idx, k] = self.layer.quality[ii[f], jj[f]]
+        order = np.argsort(-Sn, axis=1, kind="stable")[:, : self.max_seeds]
+        return np.take_along_axis(Qn, order[:, :, None], axis=1)
+
+    def run(self, progress: Callable[[int], None] | None = None) -> None:
+        """Grow from the feasible cells until no frontier cell becomes feasible."""
+        while True:
+            cnt = self._neighbour_count()
+            front = (~self.layer.feasible) & (cnt > self.seen)
+            cells = np.argwhere(front)
+            if len(cells) == 0:
+                return
+            self.seen[front] = cnt[front]
+            self.attempt(cells, self.neighbour_seeds(cells))
+            if progress is not None:
+                progress(int(self.layer.feasible.sum()))
+
+
+def _stage_path(ckpt: Path, name: str) -> Path:
+    return ckpt / f"{name}.npz"
+
+
+def _save_stage(ckpt: Path, name: str, layer: _Layer) -> None:
+    tmp = ckpt / f".{name}.tmp.npz"
+    np.savez(tmp, feasible=layer.feasible, q=layer.q, quality=layer.quality,
+             stats=np.array([layer.solves, layer.seconds]))
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, _stage_path(ckpt, name))
+
+
+def _load_stage(ckpt: Path, name: str, shape, nq: int) -> _Layer | None:
+    p = _stage_path(ckpt, name)
+    if not p.is_file():
+        return None
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            lay = _Layer(z["feasible"].astype(bool), z["q"].astype(float),
+                         z["quality"].astype(float), int(z["stats"][0]), float(z["stats"][1]))
+    except (OSError, ValueError, KeyError):
+        return None  # a damaged checkpoint is recomputed
+    if lay.feasible.shape != tuple(shape) or lay.q.shape != tuple(shape) + (nq,):
+        return None
+    return lay
+
+
+def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+               cfg: BuildConfig = BuildConfig(),  # noqa: B008
+               progress: ProgressFn | None = None,
+               checkpoint_dir: str | os.PathLike | None = None) -> ReachMap:
+    """Build both maps of ``robot``.
+
+    Args:
+        robot: the robot model.
+        urdf_text, toml_text, robot_sha256: the robot's source texts and their hash, stored
+            in the map so that it alone suffices to re-check every witness.
+        cfg: build parameters.
+        progress: called as ``progress(stage, done, total, info)``; ``done``/``total``
+            count layers (1 + number of radii).
+        checkpoint_dir: folder for per-layer checkpoints; a build restarted with the same
+            folder, robot and config resumes where it stopped.
+    """
+    t_start = time.perf_counter()
+    task, cam = robot.config.task, robot.config.camera
+    grid = cfg.grid
+    radii = grid.radii
+    nq = robot.nq
+    rng = np.random.default_rng(cfg.seed)
+    lo, hi = robot.chain.lower, robot.chain.upper
+    Q = rng.uniform(lo, hi, size=(cfg.n_samples, nq))
+    if cfg.collision:
+        Q = Q[~robot.collides(Q)]
+    collide = robot.collides if cfg.collision else None
+
+    # forward samples: flame axis hits, optical-axis hits
+    Tt = fk_batch(robot.chain, robot.tool, Q)
+    ax = Tt[:, :3, :3] @ robot.tool_axis
+    tip = Tt[:, :3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -tip[:, 2] / ax[:, 2]
+    hit_m = (ax[:, 2] < 0) & (t >= 0.5 * task.eps_min) & (t <= 1.5 * task.eps_max)
+    P = tip[hit_m] + t[hit_m, None] * ax[hit_m]
+    Tc = fk_batch(robot.chain, robot.camera, Q)
+    zc = Tc[:, :3, 2]
+    pc = Tc[:, :3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tc = -pc[:, 2] / zc[:, 2]
+    hit_o = (zc[:, 2] < -0.1) & (pc[:, 2] > 0)
+    G = pc[hit_o] + tc[hit_o, None] * zc[hit_o]
+    ratio = _ratio_batch(np.ascontiguousarray(Tc[hit_o]), np.ascontiguousarray(G[:, :2]),
+                         float(radii[0]), cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
+                         float(cam.height))
+    keep_o = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
+    G, Qo = G[keep_o], Q[hit_o][keep_o]
+    Qm = Q[hit_m]
+
+    res = grid.resolution
+    if grid.extent is None:
+        pts = np.concatenate([P[:, :2], G[:, :2]], 0)
+        if len(pts) == 0:
+            raise ReachmapError("no arm configuration reaches the ground: both maps are empty "
+                                "(check body_height, the tool and the camera frames)")
+        m = cfg.margin + radii[-1] * 0.0
+        ext = (pts[:, 0].min() - m, pts[:, 0].max() + m, pts[:, 1].min() - m,
+               pts[:, 1].max() + m)
+    else:
+        ext = grid.extent
+    x = _grid_axis(ext[0], ext[1], res)
+    y = _grid_axis(ext[2], ext[3], res)
+    shape = (len(x), len(y))
+    total = 1 + len(radii)
+
+    ckpt = None
+    if checkpoint_dir is not None:
+        ckpt = Path(checkpoint_dir)
+        ckpt.mkdir(parents=True, exist_ok=True)
+        meta = {"robot_sha256": robot_sha256, "build": cfg.to_dict(), "x0": float(x[0]),
+                "y0": float(y[0]), "shape": list(shape), "reachmap_version": __version__}
+        mp = ckpt / "meta.json"
+        if mp.is_file():
+            try:
+                old = json.loads(mp.read_text())
+            except (OSError, ValueError):
+                old = None
+            if old != meta:  # another build: start over
+                for f in ckpt.glob("*.npz"):
+                    f.unlink()
+        mp.write_text(json.dumps(meta, sort_keys=True))
+
+    def report(stage: str, done: int, info: str = "") -> None:
+        if progress is not None:
+            progress(stage, done, total, info)
+
+    # ----- R_m
+    def solve_m(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
+        tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
+        return solve_pointat_batch(robot, tg, seeds, max_iter=cfg.pointat_iters)
+
+    report("R_m", 0, "forward sampling done")
+    lay_m = _load_stage(ckpt, "manipulation", shape, nq) if ckpt else None
+    if lay_m is None:
+        t0 = time.perf_counter()
+        fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds)
+        cells, okc = _cells_of(P, x, y)
+        c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
+        fl.attempt(c0, s0)
+        fl.run(lambda n: report("R_m", 0, f"{n} cells"))
+        lay_m = fl.layer
+        lay_m.seconds = time.perf_counter() - t0
+        if ckpt:
+            _save_stage(ckpt, "manipulation", lay_m)
+    report("R_m", 1, f"{int(lay_m.feasible.sum())} feasible cells")
+
+    # ----- R_o, one layer per radius
+    layers_o: list[_Layer] = []
+    cells_o, okc_o = _cells_of(G, x, y)
+    c_fs, s_fs = _group_seeds(cells_o[okc_o], Qo[okc_o], 1, shape)
+    for k, r in enumerate(radii):
+        name = f"observation_{k:02d}"
+        stage = f"R_o r={r:.2f}"
+        lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
+        if lay is None:
+            t0 = time.perf_counter()
+
+            def solve_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
+                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+                return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
+                                        good=cfg.view_good)
+
+            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds)
+            if k > 0:
+                prev = layers_o[-1]
+                cp = np.argwhere(prev.feasible)
+                fl.attempt(cp, prev.q[cp[:, 0], cp[:, 1]][:, None, :])
+                mask = ~fl.layer.feasible[c_fs[:, 0], c_fs[:, 1]] & ~prev.feasible[
+                    c_fs[:, 0], c_fs[:, 1]]
+                fl.attempt(c_fs[mask], s_fs[mask])
+            else:
+                fl.attempt(c_fs, s_fs)
+            fl.run(lambda n, stage=stage: report(stage, 1 + k, f"{n} cells"))
+            lay = fl.layer
+            lay.seconds = time.perf_counter() - t0
+            if ckpt:
+                _save_stage(ckpt, name, lay)
+        layers_o.append(lay)
+        report(stage, 2 + k, f"{int(lay.feasible.sum())} feasible cells")
+
+    def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        qual = np.where(lay.feasible, lay.quality, np.nan)
+        return lay.feasible.copy(), lay.q.copy(), qual
+
+    fm, qm, qualm = finish(lay_m)
+    fo = np.stack([finish(lay)[0] for lay in layers_o])
+    qo = np.stack([finish(lay)[1] for lay in layers_o])
+    qualo = np.stack([finish(lay)[2] for lay in layers_o])
+    border = bool(fm[[0, -1], :].any() or fm[:, [0, -1]].any() or fo[:, [0, -1], :].any()
+                  or fo[:, :, [0, -1]].any())
+    config = robot.config.to_dict()
+    config["grid"] = grid.to_dict()
+    config["build"] = cfg.to_dict()
+    extra = {
+        "seconds_total": time.perf_counter() - t_start,
+        "seconds_manipulation": lay_m.seconds,
+        "seconds_observation": [lay.seconds for lay in layers_o],
+        "solves_manipulation": lay_m.solves,
+        "solves_observation": [lay.solves for lay in layers_o],
+        "forward_samples": int(len(Q)),
+        "feasible_touches_grid_border": border,
+        "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],
+        "quality_definition": {
+            "manipulation": "min(joint-limit margin, distance-band margin, 1 - angle/tol)",
+            "observation": "min(joint-limit margin, coverage margin / r, (ratio-delta)/delta)",
+        },
+    }
+    return ReachMap(
+        robot=robot.config.name, robot_sha256=robot_sha256, urdf_text=urdf_text,
+        toml_text=toml_text, config=config, joint_names=robot.joint_names,
+        manipulation=ManipulationMap(x=x.copy(), y=y.copy(), feasible=fm, q=qm, quality=qualm),
+        observation=ObservationMap(x=x.copy(), y=y.copy(), r=radii.copy(), feasible=fo, q=qo,
+                                   quality=qualo),
+        collision_checked=cfg.collision,
+        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        reachmap_version=__version__, schema_version=SCHEMA_VERSION, extra=extra,
+    )

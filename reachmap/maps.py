@@ -1,0 +1,137 @@
+"""In-memory inverse-reachability maps (the data behind the HDF5 files).
+
+Frames and grids
+----------------
+All positions are in the body ground frame B: origin at the URDF root projected onto the
+ground, x forward, y left, z up; targets lie on the ground (z = 0). A cell (i, j) is the
+square of side ``resolution`` centred at (x[i], y[j]); feasibility and the stored witness
+refer to the cell *centre*.
+
+* ``ManipulationMap`` (R_m): ``feasible[i, j]`` is true when some arm configuration
+  satisfies EPMC (eq. 5) for an MPOI at (x[i], y[j], 0) in B.
+* ``ObservationMap`` (R_o): ``feasible[k, i, j]`` is true when some arm configuration
+  satisfies NSV (eqs. 2-4) for a TROI disc of radius r[k] centred at (x[i], y[j], 0) in B.
+
+A body pose (x_b, y_b, yaw_b) in the world is in R_m(X) when X expressed in B is a
+feasible cell; :func:`world_to_body` does that transformation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ManipulationMap:
+    """R_m on a grid of MPOI positions in B."""
+
+    x: np.ndarray  # cell centres along x [m], shape (nx,)
+    y: np.ndarray  # cell centres along y [m], shape (ny,)
+    feasible: np.ndarray  # bool, shape (nx, ny)
+    q: np.ndarray  # witness arm configuration [rad], shape (nx, ny, nq); NaN where infeasible
+    quality: np.ndarray  # witness quality score [-], shape (nx, ny); NaN where infeasible
+
+    @property
+    def resolution(self) -> float:
+        """Cell size [m]."""
+        return float(self.x[1] - self.x[0]) if len(self.x) > 1 else float("nan")
+
+    def area(self) -> float:
+        """Feasible area [m^2]."""
+        return float(self.feasible.sum()) * self.resolution**2
+
+
+@dataclass(frozen=True)
+class ObservationMap:
+    """R_o on a grid of TROI centres in B, one layer per TROI radius."""
+
+    x: np.ndarray  # cell centres along x [m], shape (nx,)
+    y: np.ndarray  # cell centres along y [m], shape (ny,)
+    r: np.ndarray  # TROI radii [m], shape (nr,), increasing
+    feasible: np.ndarray  # bool, shape (nr, nx, ny)
+    q: np.ndarray  # witness arm configuration [rad], shape (nr, nx, ny, nq)
+    quality: np.ndarray  # witness quality score [-], shape (nr, nx, ny)
+
+    @property
+    def resolution(self) -> float:
+        """Cell size [m]."""
+        return float(self.x[1] - self.x[0]) if len(self.x) > 1 else float("nan")
+
+    def area(self, k: int) -> float:
+        """Feasible area of layer k [m^2]."""
+        return float(self.feasible[k].sum()) * self.resolution**2
+
+    def layer_for_radius(self, r: float) -> int:
+        """Index of the layer to use for a TROI of radius ``r`` [m], never optimistic.
+
+        A larger disc is harder to see whole, so a radius between two bins is evaluated at
+        the next larger bin. Raises ``ValueError`` outside [r[0], r[-1]].
+        """
+        tol = 1e-9
+        if not (self.r[0] - tol <= r <= self.r[-1] + tol):
+            raise ValueError(
+                f"TROI radius {r} m is outside the map's range [{self.r[0]}, {self.r[-1]}] m"
+            )
+        return int(np.searchsorted(self.r, r - tol, side="left"))
+
+
+@dataclass(frozen=True)
+class ReachMap:
+    """Both maps of one robot, with the provenance needed to trust and re-check them."""
+
+    robot: str  # robot name
+    robot_sha256: str  # SHA-256 of the URDF text + TOML text (see robots.robot_sha256)
+    urdf_text: str  # the URDF the map was built from
+    toml_text: str  # the TOML parameters the map was built from
+    config: dict[str, Any]  # every parameter used (config_json)
+    joint_names: tuple[str, ...]  # arm joints, order of the last axis of q
+    manipulation: ManipulationMap
+    observation: ObservationMap
+    collision_checked: bool
+    created_utc: str = ""
+    reachmap_version: str = ""
+    schema_version: int = SCHEMA_VERSION
+    extra: dict[str, Any] = field(default_factory=dict)  # build statistics
+
+
+def world_to_body(body_pose: np.ndarray, points_w: np.ndarray) -> np.ndarray:
+    """Express world ground points in the body ground frame B.
+
+    Args:
+        body_pose: (x, y, yaw) of B in the world [m, m, rad], shape (3,) or (n, 3).
+        points_w: ground points in the world [m], shape (2,) or (n, 2) (broadcast).
+
+    Returns:
+        Points in B [m], shape (n, 2) (or (2,) when both inputs are single).
+    """
+    p = np.asarray(body_pose, dtype=float)
+    w = np.asarray(points_w, dtype=float)
+    dx = w[..., 0] - p[..., 0]
+    dy = w[..., 1] - p[..., 1]
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def lookup(x: np.ndarray, y: np.ndarray, feasible: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Nearest-cell lookup of a boolean grid.
+
+    Args:
+        x, y: cell centres [m], shapes (nx,), (ny,), uniformly spaced.
+        feasible: bool grid, shape (nx, ny).
+        pts: query points in B [m], shape (n, 2).
+
+    Returns:
+        bool, shape (n,): the value of the cell containing each point, False outside.
+    """
+    h = x[1] - x[0]
+    i = np.floor((pts[:, 0] - x[0]) / h + 0.5).astype(np.int64)
+    j = np.floor((pts[:, 1] - y[0]) / h + 0.5).astype(np.int64)
+    ok = (i >= 0) & (i < len(x)) & (j >= 0) & (j < len(y))
+    out = np.zeros(len(pts), dtype=bool)
+    out[ok] = feasible[i[ok], j[ok]]
+    return out

@@ -1,0 +1,375 @@
+"""Private numba kernels of the planners (pure functions of arrays; no I/O, no Python objects).
+
+Notation: a *two-leg problem* is ``min_x c(S, x) + c(x, E)`` over body poses x in the
+region of a world target T (R_m(T)); the first leg may be a forced move (the lower-branch
+repositioning). Its minimisers lie on the boundary of the region or, when the straight
+segment S-E crosses the region, on that segment; the candidates enumerated are therefore
+(1) boundary positions of R_m x the yaw set, (2) samples of the segment S-E inside the disc
+of radius rho_max around T x the yaw set, kept when they are members, (3) E itself and
+(4) optionally S itself, when members. Ties (values within ``tol``) go to the candidate with
+the cheaper first leg ("stop as soon as possible").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._geometry import _member_pose
+from .energy import _cost, _dist
+
+
+@njit(cache=True, inline="always")
+def _rot(a1: float, a2: float) -> float:
+    return 1.0 - abs(math.cos(0.5 * (a2 - a1)))
+
+
+@njit(cache=True, inline="always")
+def _seg_range(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
+               rmax: float) -> tuple[float, float]:
+    """Parameter interval [t0, t1] of A + t (B - A), t in [0, 1], within rmax of T."""
+    dx = bx - ax
+    dy = by - ay
+    fx = ax - tx
+    fy = ay - ty
+    a = dx * dx + dy * dy
+    c = fx * fx + fy * fy - rmax * rmax
+    if a < 1e-18:
+        if c <= 0.0:
+            return 0.0, 0.0
+        return 1.0, 0.0
+    b = 2.0 * (fx * dx + fy * dy)
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return 1.0, 0.0
+    sq = math.sqrt(disc)
+    t0 = (-b - sq) / (2.0 * a)
+    t1 = (-b + sq) / (2.0 * a)
+    return max(t0, 0.0), min(t1, 1.0)
+
+
+@njit(cache=True, inline="always")
+def _n_seg(sx: float, sy: float, ex: float, ey: float, t0: float, t1: float,
+           hs: float) -> int:
+    if t1 < t0:
+        return 0
+    length = (t1 - t0) * math.sqrt((ex - sx) ** 2 + (ey - sy) ** 2)
+    return int(math.ceil(length / hs)) + 1
+
+
+@njit(cache=True, inline="always")
+def _candidate(q: int, sx: float, sy: float, sa: float, ex: float, ey: float, ea: float,
+               tx: float, ty: float, spec: tuple, pb: np.ndarray, yaws: np.ndarray,
+               add_start_yaw: bool, t0: float, t1: float, ns: int, include_start: bool
+               ) -> tuple[bool, float, float, float]:
+    """Candidate number q of a two-leg problem: (valid, x, y, yaw)."""
+    ny = yaws.shape[0] + (1 if add_start_yaw else 0)
+    nb = pb.shape[0] * ny
+    if q < nb:
+        i = q // ny
+        k = q - i * ny
+        a = sa if k == yaws.shape[0] else yaws[k]
+        c = math.cos(a)
+        s = math.sin(a)
+        px = pb[i, 0]
+        py = pb[i, 1]
+        return True, tx - (c * px - s * py), ty - (s * px + c * py), a
+    q -= nb
+    if q < ns * ny:
+        i = q // ny
+        k = q - i * ny
+        a = sa if k == yaws.shape[0] else yaws[k]
+        t = t0 if ns == 1 else t0 + (t1 - t0) * i / (ns - 1)
+        x = sx + t * (ex - sx)
+        y = sy + t * (ey - sy)
+        return _member_pose(spec, x, y, a, tx, ty), x, y, a
+    q -= ns * ny
+    if q == 0:
+        return _member_pose(spec, ex, ey, ea, tx, ty), ex, ey, ea
+    if include_start:
+        return _member_pose(spec, sx, sy, sa, tx, ty), sx, sy, sa
+    return False, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _n_candidates(pb: np.ndarray, yaws: np.ndarray, add_start_yaw: bool, ns: int) -> int:
+    ny = yaws.shape[0] + (1 if add_start_yaw else 0)
+    return pb.shape[0] * ny + ns * ny + 2
+
+
+@njit(cache=True, inline="always")
+def _dl(x: float, y: float, tx: float, ty: float, rmin: float, rmax: float) -> float:
+    """Distance [m] from (x, y) to the annulus rmin <= |X - T| <= rmax."""
+    r = math.sqrt((x - tx) ** 2 + (y - ty) ** 2)
+    return max(0.0, rmin - r, r - rmax)
+
+
+@njit(cache=True, inline="always")
+def _d_lb(sx: float, sy: float, ex: float, ey: float, tx: float, ty: float, rmin: float,
+          rmax: float, power: int) -> float:
+    """Lower bound of the translation part of d(S, x) + d(x, E) over x in the annulus."""
+    dd = math.sqrt((ex - sx) ** 2 + (ey - sy) ** 2)
+    d1 = _dl(sx, sy, tx, ty, rmin, rmax)
+    d2 = _dl(ex, ey, tx, ty, rmin, rmax)
+    if power == 1:
+        return max(dd, d1 + d2)
+    dmid = _dl(0.5 * (sx + ex), 0.5 * (sy + ey), tx, ty, rmin, rmax)
+    return max(0.5 * dd * dd + 2.0 * dmid * dmid, d1 * d1 + d2 * d2)
+
+
+@njit(cache=True, inline="always")
+def _better(v: float, f: float, vmin: float, bf: float, exact_ties: bool,
+            tol: float) -> bool:
+    if exact_ties:
+        return v < vmin - tol or (v <= vmin + tol and f < bf)
+    return v < vmin
+
+
+@njit(cache=True, inline="always")
+def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: float,
+                  tx: float, ty: float, forced: bool, include_start: bool, spec: tuple,
+                  pb: np.ndarray, yaws: np.ndarray, add_start_yaw: bool, hs: float,
+                  rmin: float, rmax: float, power: int, beta: float, gamma: float,
+                  tol: float, exact_ties: bool) -> tuple[float, float, float, float, float]:
+    """(value, first-leg cost, x, y, yaw) of the best candidate; value = inf if none.
+
+    With ``exact_ties`` False only the value matters: yaws whose lower bound cannot beat
+    the best value so far are skipped and the search stops once the global lower bound is
+    reached. With ``exact_ties`` True ties within ``tol`` go to the cheaper first leg.
+    """
+    t0, t1 = _seg_range(sx, sy, ex, ey, tx, ty, rmax)
+    ns = _n_seg(sx, sy, ex, ey, t0, t1, hs)
+    ds = math.sqrt((sx - tx) ** 2 + (sy - ty) ** 2)
+    de = math.sqrt((ex - tx) ** 2 + (ey - ty) ** 2)
+    start_free = (not forced) and include_start and rmin <= ds <= rmax
+    end_free = rmin <= de <= rmax
+    move_lb = (0.0 if start_free else 1.0) + (0.0 if end_free else 1.0)
+    dlb = _d_lb(sx, sy, ex, ey, tx, ty, rmin, rmax, power)
+    glb = move_lb + gamma * (dlb + beta * _rot(sa, ea))
+    vmin = np.inf
+    bv = np.inf
+    bf = np.inf
+    bx = 0.0
+    by = 0.0
+    ba = 0.0
+    # the end pose and the start pose themselves
+    for w in range(2):
+        if w == 1 and not include_start:
+            continue
+        x = ex if w == 0 else sx
+        y = ey if w == 0 else sy
+        a = ea if w == 0 else sa
+        if _member_pose(spec, x, y, a, tx, ty):
+            f = _cost(sx, sy, sa, x, y, a, power, beta, gamma, forced)
+            v = f + _cost(x, y, a, ex, ey, ea, power, beta, gamma, False)
+            if _better(v, f, vmin, bf, exact_ties, tol):
+                bv = v
+                bf = f
+                bx = x
+                by = y
+                ba = a
+            vmin = min(vmin, v)
+    nyaw = yaws.shape[0] + (1 if add_start_yaw else 0)
+    ie = -1  # index of the end yaw in yaws, tried early
+    for k in range(yaws.shape[0]):
+        if abs(math.sin(0.5 * (yaws[k] - ea))) < 1e-12:
+            ie = k
+            break
+    order = np.empty(nyaw, dtype=np.int64)
+    pos = 0
+    if add_start_yaw:  # order: start yaw, end yaw, the others
+        order[pos] = yaws.shape[0]
+        pos += 1
+    if ie >= 0:
+        order[pos] = ie
+        pos += 1
+    for k in range(yaws.shape[0]):
+        if k != ie:
+            order[pos] = k
+            pos += 1
+    for kk in range(nyaw):
+        k = order[kk]
+        a = sa if k == yaws.shape[0] else yaws[k]
+        ylb = move_lb + gamma * (dlb + beta * (_rot(sa, a) + _rot(a, ea)))
+        if exact_ties:
+            if ylb > vmin + tol:
+                continue
+        elif ylb >= vmin - 1e-12:
+            continue
+        c = math.cos(a)
+        s = math.sin(a)
+        for i in range(ns):
+            t = t0 if ns == 1 else t0 + (t1 - t0) * i / (ns - 1)
+            x = sx + t * (ex - sx)
+            y = sy + t * (ey - sy)
+            if not _member_pose(spec, x, y, a, tx, ty):
+                continue
+            f = _cost(sx, sy, sa, x, y, a, power, beta, gamma, forced)
+            v = f + _cost(x, y, a, ex, ey, ea, power, beta, gamma, False)
+            if _better(v, f, vmin, bf, exact_ties, tol):
+                bv = v
+                bf = f
+                bx = x
+                by = y
+                ba = a
+            vmin = min(vmin, v)
+        if not exact_ties and vmin <= ylb + 1e-12:
+            if vmin <= glb + 1e-12:
+                break
+            continue
+        for i in range(pb.shape[0]):
+            x = tx - (c * pb[i, 0] - s * pb[i, 1])
+            y = ty - (s * pb[i, 0] + c * pb[i, 1])
+            f = _cost(sx, sy, sa, x, y, a, power, beta, gamma, forced)
+            v = f + _cost(x, y, a, ex, ey, ea, power, beta, gamma, False)
+            if _better(v, f, vmin, bf, exact_ties, tol):
+                bv = v
+                bf = f
+                bx = x
+                by = y
+                ba = a
+            vmin = min(vmin, v)
+        if not exact_ties and vmin <= glb + 1e-12:
+            break
+    return bv, bf, bx, by, ba
+
+
+@njit(parallel=True, cache=True)
+def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                  include_start: bool, spec: tuple, pb: np.ndarray, yaws: np.ndarray,
+                  add_start_yaw: bool, hs: float, rmin: float, rmax: float, power: int,
+                  beta: float, gamma: float, tol: float, exact_ties: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
+    m = starts.shape[0]
+    vals = np.empty(m)
+    firsts = np.empty(m)
+    poses = np.empty((m, 3))
+    for k in prange(m):
+        v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
+                                      end[1], end[2], tx, ty, forced, include_start, spec,
+                                      pb, yaws, add_start_yaw, hs, rmin, rmax, power, beta,
+                                      gamma, tol, exact_ties)
+        vals[k] = v
+        firsts[k] = f
+        poses[k, 0] = x
+        poses[k, 1] = y
+        poses[k, 2] = a
+    return vals, firsts, poses
+
+
+@njit(cache=True)
+def two_leg_all(start: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                include_start: bool, spec: tuple, pb: np.ndarray, yaws: np.ndarray,
+                add_start_yaw: bool, hs: float, rmax: float, power: int, beta: float,
+                gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every valid candidate of one two-leg problem: poses (M, 3), values (M,), first legs."""
+    sx, sy, sa = start[0], start[1], start[2]
+    t0, t1 = _seg_range(sx, sy, end[0], end[1], tx, ty, rmax)
+    ns = _n_seg(sx, sy, end[0], end[1], t0, t1, hs)
+    m = _n_candidates(pb, yaws, add_start_yaw, ns)
+    poses = np.empty((m, 3))
+    vals = np.empty(m)
+    firsts = np.empty(m)
+    n = 0
+    for q in range(m):
+        ok, x, y, a = _candidate(q, sx, sy, sa, end[0], end[1], end[2], tx, ty, spec, pb,
+                                 yaws, add_start_yaw, t0, t1, ns, include_start)
+        if not ok:
+            continue
+        f = _cost(sx, sy, sa, x, y, a, power, beta, gamma, forced)
+        poses[n, 0] = x
+        poses[n, 1] = y
+        poses[n, 2] = a
+        firsts[n] = f
+        vals[n] = f + _cost(x, y, a, end[0], end[1], end[2], power, beta, gamma, False)
+        n += 1
+    return poses[:n], vals[:n], firsts[:n]
+
+
+@njit(parallel=True, cache=True)
+def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
+                 x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
+                 gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
+                 fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lower bound of the objective for each k1 candidate (point i in B, yaw j).
+
+    The candidate is X1 = T - R(yaw_j) pts[i] with p = pvals[i]. Objective: ``c0 + c_l``
+    (``use_p`` False, Alg. b) or ``c0 + p c_u + (1 - p) c_l`` (eq. 13, Alg. c) where
+    c_l >= 1 + [end not free] + gamma (D_lb + beta rot(yaw1, yaw_max)), D_lb from the
+    annulus [rmin, rmax] around T that contains every R_m(T) body position. Candidates
+    farther than ``fr`` from (fx, fy) get +inf when ``fr > 0``.
+
+    Returns:
+        lb, c0, cu, each of shape (n, k).
+    """
+    n = pts.shape[0]
+    k = yaws.shape[0]
+    lb = np.empty((n, k))
+    c0 = np.empty((n, k))
+    cu = np.empty((n, k))
+    end_move = 0.0 if end_free else 1.0
+    dlm = _dl(xm[0], xm[1], tx, ty, rmin, rmax)
+    cy = np.cos(yaws)
+    sy = np.sin(yaws)
+    r0 = np.empty(k)
+    rm = np.empty(k)
+    for j in range(k):
+        r0[j] = beta * _rot(x0[2], yaws[j])
+        rm[j] = beta * _rot(yaws[j], xm[2])
+    for i in prange(n):
+        px = pts[i, 0]
+        py = pts[i, 1]
+        for j in range(k):
+            c = cy[j]
+            s = sy[j]
+            x = tx - (c * px - s * py)
+            y = ty - (s * px + c * py)
+            if fr > 0.0 and (x - fx) ** 2 + (y - fy) ** 2 > fr * fr:
+                lb[i, j] = np.inf
+                c0[i, j] = np.inf
+                cu[i, j] = np.inf
+                continue
+            e0 = (x - x0[0]) ** 2 + (y - x0[1]) ** 2
+            eu = (x - xm[0]) ** 2 + (y - xm[1]) ** 2
+            t0 = math.sqrt(e0)
+            dd = math.sqrt(eu)
+            if power == 2:
+                t0 = e0
+                tu = eu
+            else:
+                tu = dd
+            d0 = t0 + r0[j]
+            du = tu + rm[j]
+            v0 = (1.0 if d0 > 0.0 else 0.0) + gamma * d0
+            vu = (1.0 if du > 0.0 else 0.0) + gamma * du
+            dl1 = _dl(x, y, tx, ty, rmin, rmax)
+            if power == 1:
+                dlb = max(dd, dl1 + dlm)
+            else:
+                dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
+                dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
+            vl = 1.0 + end_move + gamma * (dlb + rm[j])
+            c0[i, j] = v0
+            cu[i, j] = vu
+            if use_p:
+                p = pvals[i]
+                lb[i, j] = v0 + p * vu + (1.0 - p) * vl
+            else:
+                lb[i, j] = v0 + vl
+    return lb, c0, cu
+
+
+@njit(cache=True)
+def pair_cost(a: np.ndarray, b: np.ndarray, power: int, beta: float, gamma: float,
+              forced: bool) -> float:
+    """c(a, b) for two poses (3,)."""
+    return _cost(a[0], a[1], a[2], b[0], b[1], b[2], power, beta, gamma, forced)
+
+
+@njit(cache=True)
+def pair_dist(a: np.ndarray, b: np.ndarray, power: int, beta: float) -> float:
+    """d(a, b) for two poses (3,)."""
+    return _dist(a[0], a[1], a[2], b[0], b[1], b[2], power, beta)

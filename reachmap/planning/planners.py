@@ -1,0 +1,584 @@
+"""Body key-state planners of paper V-A: Deterministic (Alg. a), Decoupled (Alg. b), CAPM (c).
+
+All three take a start pose x_b,0, a TROI (x_w, y_w, r_w) and the end pose x_b,kmax, all in
+the world ([m, m, rad]); they differ only in how they choose the key states:
+
+* **a, Deterministic**: assume the MPOI is the TROI centre X_w;
+  ``min c(x0, x1) + c(x1, xmax)`` s.t. ``x1 in R_m(X_w)``. It never takes the close-up view
+  and flames from x1 (it cannot know the true MPOI).
+* **b, Decoupled**: plan the lower branch of Fig. 3 only,
+  ``min c(x0, x1) + c_l(x1, x3)`` s.t. ``x1 in R_o(TROI)``, ``x3 in R_m(X_w)``.
+* **c, CAPM**: eq. (13)-(14), ``min c0 + p(x1) c_u + (1 - p(x1)) c_l``.
+
+with ``c_l = c(x1, x3) + c(x3, xmax)``, the repositioning x1 -> x3 counted as a move even
+when d = 0 (the lower branch is a body move by definition; otherwise x3 = x1 would make the
+objective blind to p). After the close-up view, b and c follow the same run-time policy
+(:meth:`replan`): flame from x1 when x1 is in R_m(observed MPOI), otherwise move to the x3
+in R_m(observed MPOI) that minimises c_l.
+
+Search (see docs/planner.md): k1 candidates are the R_o target positions of the regions
+(map cells or a ring's polar grid) on a yaw grid, x3 candidates the boundary of R_m plus
+members on the straight segment (where two-leg optima lie). A lower bound of the objective
+for every k1 candidate drives a best-first branch-and-bound, so that the exact inner
+minimisation over x3 runs only on candidates that can still win; with maps a second pass
+refines yaw (and position) around the best candidate. Ties within ``tie_tol`` go to the
+cheaper first move.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InfeasibleProblem, InputError
+from . import _search as ks
+from .energy import CostModel
+from .expectation import MPOIModel, check_poses, check_troi, probability_reference
+from .regions import Regions, _check_point, candidates_rm, in_ro, in_rm
+
+Verifier = Callable[[np.ndarray, np.ndarray], bool]
+"""``verify(body_pose (3,), mpoi_world (2,)) -> bool``: can the tool satisfy EPMC?"""
+
+ALGORITHMS = {"a": "deterministic", "b": "decoupled", "c": "capm"}
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Candidate grids and tolerances of the planners.
+
+    Attributes:
+        yaw_step_deg: Body yaw grid of the first pass (maps) [deg].
+        fine_yaw_step_deg: Yaw step of the refinement pass (maps) [deg].
+        refine_radius: Radius of the refinement neighbourhood around the best k1 [m].
+        segment_step: Spacing of the straight-segment samples, in region resolutions [-].
+        tie_tol: Objective values closer than this are ties [energy units].
+        chunk: Candidates evaluated exactly per branch-and-bound round [-].
+        max_verify: Re-planning tries at most this many candidates with the verifier [-].
+    """
+
+    yaw_step_deg: float = 10.0
+    fine_yaw_step_deg: float = 1.0
+    refine_radius: float = 0.10
+    segment_step: float = 0.5
+    tie_tol: float = 1e-3
+    chunk: int = 64
+    max_verify: int = 256
+
+    def __post_init__(self) -> None:
+        for k in ("yaw_step_deg", "fine_yaw_step_deg", "refine_radius", "segment_step",
+                  "tie_tol"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v < 0:
+                raise ConfigError(f"search: {k} must be a finite number >= 0, got {v!r}")
+        if not 0 < self.yaw_step_deg <= 180 or not 0 < self.fine_yaw_step_deg <= 180:
+            raise ConfigError("search: yaw steps must be in (0, 180] deg")
+        if self.segment_step <= 0:
+            raise ConfigError("search: segment_step must be > 0")
+        for k in ("chunk", "max_verify"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"search: {k} must be an integer >= 1, got {v!r}")
+
+
+def _pose_dict(p: np.ndarray | None) -> dict[str, float] | None:
+    if p is None:
+        return None
+    return {"x": float(p[0]), "y": float(p[1]), "yaw": float(p[2])}
+
+
+def _list(q: np.ndarray | None) -> list[float] | None:
+    return None if q is None else [float(v) for v in q]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Key states of one TROI (all poses (x, y, yaw) in the world [m, m, rad]).
+
+    For Alg. a there is no close-up view: ``k2_q`` is None and the tool acts from k1, so
+    ``k3`` repeats k1. For b and c, ``k3`` is the planned lower-branch pose for the TROI
+    centre (eq. 14); :meth:`_Planner.replan` replaces it once the MPOI is observed.
+    """
+
+    algorithm: str  # "a" | "b" | "c"
+    start: np.ndarray  # x_b,0, shape (3,)
+    troi: np.ndarray  # (x_w, y_w, r_w) [m], shape (3,)
+    k1: np.ndarray  # x_b,k1, shape (3,)
+    k2_q: np.ndarray | None  # arm configuration observing the TROI (R_o witness) [rad]
+    k2_camera: np.ndarray | None  # camera pose in the world, (4, 4), when FK is available
+    k3: np.ndarray  # x_b,k3^l, shape (3,)
+    k3_q: np.ndarray | None  # arm configuration flaming X_w from k3 (R_m witness) [rad]
+    kmax: np.ndarray  # x_b,kmax, shape (3,)
+    p: float  # p(x_b,k1) [-]
+    expected_energy: float  # E[energy] under the algorithm's run-time policy [-]
+    objective: float  # the value the planner minimised [-]
+    c0: float  # c(x0, k1)
+    cu: float  # c(k1, kmax)
+    cl: float  # c(k1, k3) + c(k3, kmax), repositioning counted as a move
+    cost_model: CostModel
+    mpoi_model: MPOIModel
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The ``plan`` JSON contract."""
+        return {
+            "algorithm": self.algorithm,
+            "p": float(self.p),
+            "expected_energy": float(self.expected_energy),
+            "objective": float(self.objective),
+            "costs": {"c0": float(self.c0), "cu": float(self.cu), "cl": float(self.cl)},
+            "cost_model": self.cost_model.to_dict(),
+            "mpoi_model": self.mpoi_model.to_dict(),
+            "start": _pose_dict(self.start),
+            "troi": {"x": float(self.troi[0]), "y": float(self.troi[1]),
+                     "r": float(self.troi[2])},
+            "key_states": {
+                "k1": _pose_dict(self.k1),
+                "k2_q": _list(self.k2_q),
+                "k2_camera": None if self.k2_camera is None else self.k2_camera.tolist(),
+                "k3": _pose_dict(self.k3),
+                "k3_q": _list(self.k3_q),
+                "kmax": _pose_dict(self.kmax),
+            },
+            **({"extra": self.extra} if self.extra else {}),
+        }
+
+
+@dataclass(frozen=True)
+class Execution:
+    """What happens after the close-up view for an observed (or true) MPOI."""
+
+    in_place: bool  # the tool acts from k1 (upper branch)
+    flame_pose: np.ndarray  # body pose the tool acts from, shape (3,)
+    flame_q: np.ndarray | None  # R_m witness at that pose [rad]
+    energy_after_k1: float  # c(k1, kmax) or c(k1, k3) + c(k3, kmax)
+    energy: float  # c0 + energy_after_k1
+    verified: bool | None  # verifier's verdict at flame_pose (None without verifier)
+    n_rejected: int  # candidates the verifier rejected before this one
+
+
+def _yaw_grid(step_deg: float) -> np.ndarray:
+    n = max(1, int(round(360.0 / step_deg)))
+    return np.arange(n) * (2 * math.pi / n) - math.pi
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class _Planner:
+    """Shared machinery; use :class:`CapmPlanner`, :class:`DecoupledPlanner`,
+    :class:`DeterministicPlanner`."""
+
+    algorithm = "?"
+
+    def __init__(self, regions: Regions, cost: CostModel | None = None,
+                 mpoi: MPOIModel | None = None, search: SearchConfig | None = None) -> None:
+        """Args:
+            regions: R_o and R_m (maps or rings).
+            cost: Energy model (default Euclidean, gamma = 2, beta = 0).
+            mpoi: MPOI model (default sigma2 = r_w, truncated to the TROI).
+            search: Candidate grids and tolerances.
+        """
+        if not isinstance(regions, Regions):
+            raise ConfigError("regions must implement the Regions protocol")
+        self.regions = regions
+        self.cost = cost if cost is not None else CostModel()
+        self.mpoi = mpoi if mpoi is not None else MPOIModel()
+        self.search = search if search is not None else SearchConfig()
+        self._yaws = _yaw_grid(self.search.yaw_step_deg)
+        self._p_key: tuple | None = None
+        self._p_val: np.ndarray | None = None
+
+    @classmethod
+    def from_map_file(cls, path: str, *, expected_sha256: str | None = None,
+                      force: bool = False, **kwargs: Any) -> _Planner:
+        """Load a map file once (``reachmap.mapio.load_map``) and build a planner on it."""
+        from ..mapio import load_map  # the map I/O module; imported only when used
+        from .regions import MapRegions
+
+        return cls(MapRegions(load_map(path, expected_sha256=expected_sha256, force=force)),
+                   **kwargs)
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def _cp(self) -> tuple[int, float, float]:
+        return self.cost.power, self.cost.beta, self.cost.gamma
+
+    def _hs(self) -> float:
+        return self.search.segment_step * self.regions.resolution
+
+    def _yaw_sets(self, a_first: float, a_end: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(k1 yaws, x3 yaws, add the start yaw to the x3 yaws)."""
+        if self.regions.yaw_free:
+            if self.cost.beta == 0:
+                return np.array([a_first]), np.array([a_end]), False
+            y = np.unique(np.array([a_first, a_end]))
+            return y, np.array([a_end]), True
+        y1 = np.unique(np.concatenate([self._yaws, [_wrap(a_first), _wrap(a_end)]]))
+        y3 = np.unique(np.concatenate([self._yaws, [_wrap(a_end)]]))
+        return y1, y3, True
+
+    def _pvals(self, pts: np.ndarray, r: float) -> np.ndarray:
+        key = (id(pts), float(r), self.mpoi)
+        if key != self._p_key:
+            self._p_val = np.ascontiguousarray(self.regions.p_at(pts, r, self.mpoi))
+            self._p_key = key
+        assert self._p_val is not None
+        return self._p_val
+
+    def probability(self, body_poses: np.ndarray, troi: np.ndarray) -> np.ndarray:
+        """p(x_b) [-], shape (n,), by the reference numba evaluator (eq. 12)."""
+        tx, ty, r = check_troi(troi)
+        self.regions.check_radius(r)
+        self.regions.rm_points()
+        return probability_reference(self.regions.rm_spec(), body_poses, troi, self.mpoi)
+
+    def probability_fast(self, body_poses: np.ndarray, troi: np.ndarray) -> np.ndarray:
+        """p(x_b) [-], shape (n,), by the regions' fast path (isotropic MPOI model)."""
+        p = check_poses(body_poses)
+        tx, ty, r = check_troi(troi)
+        self.regions.check_radius(r)
+        c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+        dx, dy = tx - p[:, 0], ty - p[:, 1]
+        return self.regions.p_at(np.column_stack([c * dx + s * dy, -s * dx + c * dy]), r,
+                                 self.mpoi)
+
+    def _check(self, start: np.ndarray, troi: np.ndarray,
+               end: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x0 = check_poses(start, "start pose")[0]
+        xm = check_poses(end, "end pose")[0]
+        tx, ty, r = check_troi(troi)
+        self.regions.check_radius(r)
+        return x0, np.array([tx, ty, r]), xm
+
+    # --------------------------------------------------------------- planning
+    def plan(self, start: np.ndarray, troi: np.ndarray, end: np.ndarray) -> Plan:
+        """Plan the key states of one TROI.
+
+        Args:
+            start: x_b,0 (x, y, yaw) [m, m, rad].
+            troi: (x_w, y_w, r_w) [m].
+            end: x_b,kmax (x, y, yaw) [m, m, rad].
+
+        Raises:
+            InputError: Malformed numbers or a TROI radius outside the regions' range.
+            InfeasibleProblem: R_o(TROI) or R_m is empty.
+        """
+        x0, t, xm = self._check(start, troi, end)
+        return self._plan(x0, t, xm)
+
+    def _plan(self, x0: np.ndarray, t: np.ndarray, xm: np.ndarray) -> Plan:
+        raise NotImplementedError
+
+    def plan_sequence(self, start: np.ndarray, trois: Sequence[np.ndarray] | np.ndarray,
+                      end: np.ndarray) -> list[Plan]:
+        """Plan several TROIs in a row (paper IV-E).
+
+        The x_b,kmax of TROI i is the midpoint between its centre and the next centre, with
+        the yaw of the direction from this centre to the next one (the robot faces where it
+        goes); after the last TROI it is the user's end pose. Each TROI starts from the
+        previous kmax.
+        """
+        tt = np.asarray(trois, dtype=float)
+        if tt.ndim != 2 or tt.shape[1] != 3 or len(tt) == 0:
+            raise InputError("trois must be a non-empty list of (x, y, r)")
+        cur = check_poses(start, "start pose")[0]
+        xe = check_poses(end, "end pose")[0]
+        plans = []
+        for i, t in enumerate(tt):
+            if i + 1 < len(tt):
+                nx = tt[i + 1]
+                dx, dy = nx[0] - t[0], nx[1] - t[1]
+                yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-12 else float(cur[2])
+                km = np.array([0.5 * (t[0] + nx[0]), 0.5 * (t[1] + nx[1]), yaw])
+            else:
+                km = xe
+            pl = self.plan(cur, t, km)
+            plans.append(pl)
+            cur = pl.kmax
+        return plans
+
+    # ------------------------------------------------------------- execution
+    def replan(self, plan: Plan, observed_mpoi: np.ndarray,
+               verify: Verifier | None = None) -> Execution:
+        """Run-time decision after the close-up view (paper IV-E).
+
+        If k1 is in R_m(MPOI) (and the verifier, when given, accepts it) the tool acts in
+        place; otherwise the x3 in R_m(MPOI) minimising c_l is chosen; with a verifier the
+        candidates are tried in increasing c_l until one is accepted (the robot solves IK
+        before committing). Alg. a plans have no close-up view: they act from k1.
+
+        Args:
+            plan: A plan of this planner.
+            observed_mpoi: MPOI (x, y) in the world [m].
+            verify: Optional ``verify(body_pose, mpoi) -> bool``.
+        """
+        m = _check_point(observed_mpoi)
+        x1, xm = plan.k1, plan.kmax
+        power, beta, gamma = self._cp
+        if plan.algorithm == "a" or bool(in_rm(self.regions, x1, m)[0]):
+            ok = None if verify is None else bool(verify(x1, m))
+            if plan.algorithm == "a" or ok is None or ok:
+                cu = float(ks.pair_cost(x1, xm, power, beta, gamma, False))
+                return Execution(True, x1.copy(), self.regions.rm_witness(x1, m), cu,
+                                 plan.c0 + cu, ok, 0)
+        rejected = 0 if verify is None or not bool(in_rm(self.regions, x1, m)[0]) else 1
+        y1, y3, add = self._yaw_sets(float(x1[2]), float(xm[2]))
+        args = (float(m[0]), float(m[1]), True, False, self.regions.rm_spec(),
+                self.regions.rm_boundary(), y3, add, self._hs())
+        rmin, rmax = self.regions.rm_radial_range()
+        vals, _, poses = ks.two_leg_batch(x1[None, :], xm, *args, rmin, rmax, power, beta,
+                                          gamma, self.search.tie_tol, True)
+        if not np.isfinite(vals[0]):
+            raise InfeasibleProblem("R_m", "R_m(MPOI) has no candidate body pose")
+        if verify is None:
+            v = float(vals[0])
+            return Execution(False, poses[0].copy(), self.regions.rm_witness(poses[0], m), v,
+                             plan.c0 + v, None, 0)
+        if bool(verify(poses[0], m)):
+            v = float(vals[0])
+            return Execution(False, poses[0].copy(), self.regions.rm_witness(poses[0], m), v,
+                             plan.c0 + v, True, rejected)
+        # the best candidate was rejected: try the others in increasing c_l
+        rejected += 1
+        poses, vals, firsts = ks.two_leg_all(x1, xm, *args, rmax, power, beta, gamma)
+        order = self._tie_order(vals, firsts)[1: self.search.max_verify]
+        for k in order:
+            if bool(verify(poses[k], m)):
+                v = float(vals[k])
+                return Execution(False, poses[k].copy(), self.regions.rm_witness(poses[k], m),
+                                 v, plan.c0 + v, True, rejected)
+            rejected += 1
+        # and then every cell of R_m(MPOI) on the yaw grid
+        allp = candidates_rm(self.regions, m, y3)
+        cl = self.cost.cost(x1, allp, forced_move=True) + self.cost.cost(allp, xm)
+        for k in np.argsort(cl, kind="stable")[: self.search.max_verify]:
+            if bool(verify(allp[k], m)):
+                v = float(cl[k])
+                return Execution(False, allp[k].copy(), self.regions.rm_witness(allp[k], m), v,
+                                 plan.c0 + v, True, rejected)
+            rejected += 1
+        v = float(vals[0]) if len(vals) else math.inf
+        k0 = poses[0] if len(poses) else x1
+        return Execution(False, k0.copy(), self.regions.rm_witness(k0, m), v, plan.c0 + v,
+                         False, rejected)
+
+    def _tie_order(self, vals: np.ndarray, firsts: np.ndarray) -> np.ndarray:
+        """Candidates by value; within tie_tol of the best, the cheaper first move first."""
+        if len(vals) == 0:
+            return np.zeros(0, dtype=np.int64)
+        order = np.argsort(vals, kind="stable")
+        tie = vals[order] <= vals[order[0]] + self.search.tie_tol
+        head = order[tie]
+        head = head[np.argsort(firsts[head], kind="stable")]
+        return np.concatenate([head, order[~tie]])
+
+    # ------------------------------------------------------------- reporting
+    def _make_plan(self, x0: np.ndarray, t: np.ndarray, xm: np.ndarray, k1: np.ndarray,
+                   k3: np.ndarray, p: float, c0: float, cu: float, cl: float,
+                   objective: float, extra: dict[str, Any]) -> Plan:
+        if self.algorithm == "a":
+            k2_q, cam = None, None
+            k3_q = self.regions.rm_witness(k1, t[:2])
+            expected = c0 + cu
+        else:
+            k2_q = self.regions.ro_witness(k1, t)
+            cam = self.regions.camera_pose_world(k1, k2_q) \
+                if hasattr(self.regions, "camera_pose_world") else None
+            k3_q = self.regions.rm_witness(k3, t[:2])
+            expected = c0 + p * cu + (1.0 - p) * cl
+        return Plan(self.algorithm, x0.copy(), t.copy(), k1.copy(), k2_q, cam, k3.copy(), k3_q,
+                    xm.copy(), float(p), float(expected), float(objective), float(c0),
+                    float(cu), float(cl), self.cost, self.mpoi, extra)
+
+
+class DeterministicPlanner(_Planner):
+    """Alg. a: the TROI centre is taken as the MPOI; min c(x0, x1) + c(x1, xmax), x1 in R_m(X_w)."""
+
+    algorithm = "a"
+
+    def _plan(self, x0: np.ndarray, t: np.ndarray, xm: np.ndarray) -> Plan:
+        power, beta, gamma = self._cp
+        pb = self.regions.rm_boundary()
+        _, y3, add = self._yaw_sets(float(x0[2]), float(xm[2]))
+        if not self.regions.yaw_free:
+            y3 = np.unique(np.concatenate([y3, [_wrap(float(x0[2]))]]))
+        vals, firsts, poses = ks.two_leg_batch(
+            x0[None, :], xm, float(t[0]), float(t[1]), False, True, self.regions.rm_spec(), pb,
+            y3, add, self._hs(), *self.regions.rm_radial_range(), power, beta, gamma,
+            self.search.tie_tol, True)
+        if not np.isfinite(vals[0]):
+            raise InfeasibleProblem("R_m", "R_m(X_w) has no candidate body pose")
+        k1 = poses[0]
+        p = float(self.probability_fast(k1, t)[0])
+        c0 = float(firsts[0])
+        cu = float(vals[0] - firsts[0])
+        return self._make_plan(x0, t, xm, k1, k1, p, c0, cu, 0.0, float(vals[0]), {})
+
+
+class _TwoStagePlanner(_Planner):
+    """Branch-and-bound over k1 candidates shared by Alg. b (use_p False) and c (True)."""
+
+    use_p = True
+
+    def _plan(self, x0: np.ndarray, t: np.ndarray, xm: np.ndarray) -> Plan:
+        reg = self.regions
+        power, beta, gamma = self._cp
+        r = float(t[2])
+        pts, _ = reg.ro_points(r)
+        pb = reg.rm_boundary()
+        rmin, rmax = reg.rm_radial_range()
+        dm = math.hypot(xm[0] - t[0], xm[1] - t[1])
+        end_free = rmin - 1e-9 <= dm <= rmax + 1e-9
+        y1, y3, add = self._yaw_sets(float(x0[2]), float(xm[2]))
+        pv = self._pvals(pts, r) if self.use_p else np.zeros(len(pts))
+        ctx = (pts, pv, t, x0, xm, y3, add, rmin, rmax, end_free)
+        best = self._bnb(ctx, y1, None, math.inf)
+        if not reg.yaw_free:  # refine yaw and position around the best candidate
+            a = best["k1"][2]
+            st = math.radians(self.search.yaw_step_deg)
+            nf = int(math.ceil(st / math.radians(self.search.fine_yaw_step_deg)))
+            yf = np.array([_wrap(a + st * k / nf) for k in range(-nf, nf + 1)])
+            ref = self._bnb(ctx, yf, best["k1"][:2], best["E"])
+            if ref is not None and ref["E"] < best["E"]:
+                ref["n_exact"] += best["n_exact"]
+                best = ref
+        # the start pose itself, when it already sees the TROI
+        if bool(in_ro(reg, x0, t)[0]):
+            p0 = float(self.probability_fast(x0, t)[0]) if self.use_p else 0.0
+            g, f, x3 = ks.two_leg_batch(x0[None, :], xm, float(t[0]), float(t[1]), True, False,
+                                        reg.rm_spec(), pb, y3, add, self._hs(), rmin, rmax,
+                                        power, beta, gamma, self.search.tie_tol, False)
+            cu0 = float(ks.pair_cost(x0, xm, power, beta, gamma, False))
+            e0 = p0 * cu0 + (1 - p0) * g[0] if self.use_p else g[0]
+            if e0 <= best["E"] + self.search.tie_tol:
+                best = {"E": float(e0), "k1": x0.copy(), "k3": x3[0], "c0": 0.0, "cu": cu0,
+                        "cl": float(g[0]), "n_exact": best["n_exact"] + 1}
+        k1 = best["k1"]
+        p = float(self.probability_fast(k1, t)[0])
+        return self._make_plan(x0, t, xm, k1, best["k3"], p, best["c0"], best["cu"],
+                               best["cl"], best["E"], {"n_exact": int(best["n_exact"])})
+
+    def _exact(self, ctx: tuple, yaws: np.ndarray, lb_c0_cu: tuple,
+               take: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact objective, c_l and planned x3 (n, 3) of the candidates ``take``."""
+        pts, pv, t, x0, xm, y3, add, rmin, rmax, end_free = ctx
+        power, beta, gamma = self._cp
+        _, c0, cu = lb_c0_cu
+        ny = len(yaws)
+        i, j = take // ny, take % ny
+        a = yaws[j]
+        c, s = np.cos(a), np.sin(a)
+        xs = np.column_stack([t[0] - (c * pts[i, 0] - s * pts[i, 1]),
+                              t[1] - (s * pts[i, 0] + c * pts[i, 1]), a])
+        g, _, x3 = ks.two_leg_batch(np.ascontiguousarray(xs), xm, float(t[0]), float(t[1]),
+                                    True, False, self.regions.rm_spec(),
+                                    self.regions.rm_boundary(), y3, add, self._hs(), rmin,
+                                    rmax, power, beta, gamma, self.search.tie_tol, False)
+        if self.use_p:
+            p = pv[i]
+            e = c0[take] + p * cu[take] + (1.0 - p) * g
+        else:
+            e = c0[take] + g
+        return e, g, x3
+
+    def _bnb(self, ctx: tuple, yaws: np.ndarray, center: np.ndarray | None,
+             ub: float) -> dict[str, Any] | None:
+        """Best-first branch-and-bound over (point, yaw) candidates; None if none beats ub.
+
+        Phase 1 finds the minimum E* (candidates in increasing lower bound, until the bound
+        reaches E*); phase 2 takes, among candidates with E <= E* + tie_tol, the one with
+        the cheapest first move c0 (visited in increasing c0, so the first hit wins).
+        """
+        pts, pv, t, x0, xm, y3, add, rmin, rmax, end_free = ctx
+        power, beta, gamma = self._cp
+        tol = self.search.tie_tol
+        fx, fy, fr = (0.0, 0.0, -1.0) if center is None else (float(center[0]),
+                                                              float(center[1]),
+                                                              self.search.refine_radius)
+        lbs = ks.lower_bounds(pts, pv, yaws, float(t[0]), float(t[1]), x0, xm, self.use_p,
+                              power, beta, gamma, rmin, rmax, end_free, fx, fy, fr)
+        lbs = tuple(v.ravel() for v in lbs)
+        lb, c0, _ = lbs
+        if not np.isfinite(lb).any():
+            return None
+        known: dict[int, tuple[float, float, np.ndarray]] = {}
+
+        def evaluate(take: np.ndarray) -> None:
+            take = np.array([k for k in take if int(k) not in known], dtype=np.int64)
+            if len(take):
+                e, g, x3 = self._exact(ctx, yaws, lbs, take)
+                for k, ek, gk, xk in zip(take, e, g, x3, strict=True):
+                    known[int(k)] = (float(ek), float(gk), xk)
+
+        # phase 1: the minimum
+        done = np.zeros(len(lb), dtype=bool)
+        first = np.array([int(np.argmin(lb))])
+        best_e = ub
+        if lb[first[0]] < ub - 1e-12:
+            evaluate(first)
+            done[first] = True
+            best_e = min(ub, known[int(first[0])][0])
+        while True:
+            cand = np.nonzero((lb < best_e - 1e-12) & ~done)[0]
+            if len(cand) == 0:
+                break
+            take = cand[np.argsort(lb[cand], kind="stable")[: self.search.chunk]]
+            evaluate(take)
+            done[take] = True
+            best_e = min(best_e, min(known[int(k)][0] for k in take))
+        if not known or not math.isfinite(best_e):
+            return None
+        e_min = min(v[0] for v in known.values())
+        if e_min > ub:
+            return None
+        # phase 2: the cheapest first move among the ties
+        ties = np.nonzero(lb <= e_min + tol)[0]
+        ties = ties[np.argsort(c0[ties], kind="stable")]
+        win = None
+        for s0 in range(0, len(ties), self.search.chunk):
+            chunk = ties[s0: s0 + self.search.chunk]
+            evaluate(chunk)
+            for k in chunk:
+                if known[int(k)][0] <= e_min + tol:
+                    win = int(k)
+                    break
+            if win is not None:
+                break
+        assert win is not None
+        ny = len(yaws)
+        i, j = win // ny, win % ny
+        a = float(yaws[j])
+        c, s = math.cos(a), math.sin(a)
+        k1 = np.array([t[0] - (c * pts[i, 0] - s * pts[i, 1]),
+                       t[1] - (s * pts[i, 0] + c * pts[i, 1]), a])
+        e, g, x3 = known[win]
+        return {"E": e, "k1": k1, "k3": x3, "c0": float(c0[win]), "cu": float(lbs[2][win]),
+                "cl": g, "n_exact": len(known)}
+
+
+class DecoupledPlanner(_TwoStagePlanner):
+    """Alg. b: lower branch only, min c0 + c_l over x1 in R_o(TROI), x3 in R_m(X_w)."""
+
+    algorithm = "b"
+    use_p = False
+
+
+class CapmPlanner(_TwoStagePlanner):
+    """Alg. c: eq. (13)-(14), min c0 + p c_u + (1 - p) c_l (body yaw included)."""
+
+    algorithm = "c"
+    use_p = True
+
+
+def make_planner(algorithm: str, regions: Regions, **kwargs: Any) -> _Planner:
+    """Planner for ``algorithm`` in {"a", "b", "c"}."""
+    cls = {"a": DeterministicPlanner, "b": DecoupledPlanner, "c": CapmPlanner}.get(algorithm)
+    if cls is None:
+        raise ConfigError(f"unknown algorithm {algorithm!r}; valid: 'a', 'b', 'c'")
+    return cls(regions, **kwargs)

@@ -1,0 +1,233 @@
+"""The robot model: Pinocchio kinematics and coal collision geometry of the arm on its body.
+
+:class:`RobotModel` is built from the *text* of a URDF and a :class:`RobotConfig` (file
+reading lives in :mod:`reachmap.robots`). Locked joints (legs of a legged body, a gripper)
+are removed with ``pin.buildReducedModel``; every remaining joint is an arm joint.
+
+Collision pairs: every arm-moving geometry against every geometry fixed to the body
+(body, legs, arm base), and arm geometries against each other, excluding adjacent links
+(parent/child joints) and pairs that already touch at the reference configuration
+(mid-range of the limits) — the usual "never/adjacent" rule of SRDF generators.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .config import RobotConfig
+from .errors import FrameNotFound, RobotModelError
+from .kinematics import Chain, Frame, extract_chain, extract_frame
+
+
+@dataclass(frozen=True)
+class BodyBoxes:
+    """Boxes fixed to the body, used for the view-occlusion test (in B)."""
+
+    names: tuple[str, ...]
+    T: np.ndarray  # box frames in B, (nb, 4, 4)
+    half: np.ndarray  # half extents [m], (nb, 3)
+
+
+@dataclass
+class RobotModel:
+    """A robot ready for reachmap: reduced Pinocchio model, chain, frames, collisions.
+
+    Attributes:
+        config: the robot's parameters.
+        model: reduced Pinocchio model (arm joints only), root = URDF root link.
+        geom: collision GeometryModel with the collision pairs described above.
+        chain: flat kinematic chain for the compiled kernels.
+        tool, camera, mount: frames of the tool tip, camera optical frame, arm base.
+        tool_axis: unit flame axis in the tool frame, (3,).
+    """
+
+    config: RobotConfig
+    urdf_text: str
+    model: pin.Model
+    geom: pin.GeometryModel
+    chain: Chain
+    tool: Frame
+    camera: Frame
+    mount: Frame
+    tool_axis: np.ndarray
+    body_boxes: BodyBoxes
+    excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.chain.joint_names
+
+    def q_reference(self) -> np.ndarray:
+        """Mid-range configuration [rad], (nq,)."""
+        return 0.5 * (self.chain.lower + self.chain.upper)
+
+    def T_B_root(self) -> pin.SE3:
+        """Pose of the URDF root in the body ground frame B."""
+        return pin.SE3(np.eye(3), np.array([0.0, 0.0, self.config.body_height]))
+
+    def frame_pose(self, q: np.ndarray, frame: Frame | str) -> np.ndarray:
+        """Pose in B of a frame computed with Pinocchio (reference path), (4, 4)."""
+        name = frame.name if isinstance(frame, Frame) else frame
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
+        fid = _frame_id(self.model, name)
+        return (self.T_B_root() * data.oMf[fid]).homogeneous
+
+    def in_limits(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Whether configurations are within joint limits, (n,) bool for q (n, nq)."""
+        q = np.atleast_2d(q)
+        return np.all((q >= self.chain.lower - tol) & (q <= self.chain.upper + tol), axis=1)
+
+    def collides(self, Q: np.ndarray, threads: int = 0) -> np.ndarray:
+        """Whether each configuration is in collision (coal, through Pinocchio).
+
+        Args:
+            Q: configurations [rad], shape (n, nq).
+            threads: worker threads (0: all cores).
+
+        Returns:
+            bool, shape (n,).
+        """
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
+        n = Q.shape[0]
+        out = np.zeros(n, dtype=bool)
+        if n == 0 or len(self.geom.collisionPairs) == 0:
+            return out
+        import os
+
+        nt = threads or (os.cpu_count() or 1)
+        if n < 64 or nt == 1:
+            data = self.model.createData()
+            gdata = pin.GeometryData(self.geom)
+            for s in range(n):
+                out[s] = pin.computeCollisions(self.model, data, self.geom, gdata, Q[s], True)
+            return out
+        pool = pin.GeometryPool(self.model, self.geom, nt)
+        res = pin.computeCollisionsInParallel(nt, pool, np.asfortranarray(Q.T), True, False)
+        return np.asarray(res, dtype=bool).reshape(n)
+
+    def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
+        """Names of the geometry pairs in collision at q (for diagnostics)."""
+        data = self.model.createData()
+        gdata = pin.GeometryData(self.geom)
+        pin.computeCollisions(self.model, data, self.geom, gdata, np.asarray(q, float), False)
+        out = []
+        for k, cp in enumerate(self.geom.collisionPairs):
+            if gdata.collisionResults[k].isCollision():
+                out.append((self.geom.geometryObjects[cp.first].name,
+                            self.geom.geometryObjects[cp.second].name))
+        return out
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        raise FrameNotFound(name, [f.name for f in model.frames])
+    return ids[-1]
+
+
+def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | None = None,
+                ) -> RobotModel:
+    """Build a :class:`RobotModel` from URDF text and parameters.
+
+    Raises:
+        RobotModelError: the URDF does not parse or has unsupported joints.
+        FrameNotFound: a configured frame or locked joint does not exist.
+    """
+    try:
+        full = pin.buildModelFromXML(urdf_text)
+    except Exception as err:  # Pinocchio raises ValueError/RuntimeError with long text
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RobotModelError(f"the URDF does not parse: {first}") from err
+    try:
+        geom_full = pin.buildGeomFromUrdfString(full, urdf_text, pin.COLLISION,
+                                                package_dirs=package_dirs or [])
+    except Exception as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RobotModelError(f"the URDF's collision geometry cannot be loaded: {first}") from err
+
+    names = list(full.names)
+    lock_ids, q_ref = [], pin.neutral(full)
+    for jn, val in config.locked_joints.items():
+        if jn not in names:
+            raise FrameNotFound(jn, names[1:], what="locked joint")
+        jid = names.index(jn)
+        lock_ids.append(jid)
+        q_ref[full.joints[jid].idx_q] = val
+    if lock_ids:
+        model, geom = pin.buildReducedModel(full, geom_full, lock_ids, q_ref)
+    else:
+        model, geom = full, geom_full
+    chain = extract_chain(model, config.body_height)
+    tool = extract_frame(model, config.tool_frame)
+    camera = extract_frame(model, config.camera_frame)
+    mount = extract_frame(model, config.arm_mount)
+    for fr, what in ((tool, "tool_frame"), (camera, "camera_frame")):
+        if fr.joint < 0:
+            raise RobotModelError(f"{what} {fr.name!r} is not moved by any arm joint")
+    excluded = _setup_collision_pairs(model, geom)
+    boxes = _body_boxes(model, geom, config.body_height)
+    return RobotModel(config=config, urdf_text=urdf_text, model=model, geom=geom, chain=chain,
+                      tool=tool, camera=camera, mount=mount,
+                      tool_axis=np.asarray(config.tool_axis, dtype=float),
+                      body_boxes=boxes, excluded_pairs=excluded)
+
+
+def _adjacent(model: pin.Model, a: int, b: int) -> bool:
+    """Joints a and b are the same or parent/child (0 = the fixed body)."""
+    return a == b or model.parents[a] == b or model.parents[b] == a
+
+
+def _setup_collision_pairs(model: pin.Model, geom: pin.GeometryModel) -> list[tuple[str, str]]:
+    objs = geom.geometryObjects
+    geom.removeAllCollisionPairs()
+    cand = []
+    for i in range(len(objs)):
+        for j in range(i + 1, len(objs)):
+            a, b = objs[i].parentJoint, objs[j].parentJoint
+            if a == 0 and b == 0:
+                continue  # body against body: never moves
+            if _adjacent(model, a, b):
+                continue
+            cand.append((i, j))
+    for i, j in cand:
+        geom.addCollisionPair(pin.CollisionPair(i, j))
+    # drop pairs already in contact at the reference configuration
+    q_ref = 0.5 * (model.lowerPositionLimit + model.upperPositionLimit)
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.computeCollisions(model, data, geom, gdata, q_ref, False)
+    excluded = []
+    keep = []
+    for k, cp in enumerate(geom.collisionPairs):
+        if gdata.collisionResults[k].isCollision():
+            excluded.append((objs[cp.first].name, objs[cp.second].name))
+        else:
+            keep.append((cp.first, cp.second))
+    geom.removeAllCollisionPairs()
+    for i, j in keep:
+        geom.addCollisionPair(pin.CollisionPair(i, j))
+    return excluded
+
+
+def _body_boxes(model: pin.Model, geom: pin.GeometryModel, body_height: float) -> BodyBoxes:
+    names, Ts, halves = [], [], []
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    T_B_root = pin.SE3(np.eye(3), np.array([0.0, 0.0, body_height]))
+    for o in geom.geometryObjects:
+        if o.parentJoint != 0 or not isinstance(o.geometry, coal.Box):
+            continue
+        names.append(o.name)
+        Ts.append((T_B_root * data.oMi[0] * o.placement).homogeneous)
+        halves.append(np.asarray(o.geometry.halfSide, dtype=float))
+    if not names:
+        return BodyBoxes((), np.zeros((0, 4, 4)), np.zeros((0, 3)))
+    return BodyBoxes(tuple(names), np.array(Ts), np.array(halves))
