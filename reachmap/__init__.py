@@ -1,3 +1,12 @@
-"""reachmap: inverse-reachability maps and CAPM planning for mobile manipulators."""
+"""reachmap: inverse-reachability maps and CAPM planning for mobile manipulators.
+
+Set ``OMP_WAIT_POLICY`` to PASSIVE (unless set): the map builder and the planner launch
+many short parallel numba kernels, and spinning OpenMP workers make each launch cost
+milliseconds on a busy 2-core machine.
+"""
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"

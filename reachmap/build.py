@@ -269,11 +269,30 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
     res = grid.resolution
     if grid.extent is None:
-        pts = np.concatenate([P[:, :2], G[:, :2]], 0)
+        # A disc whose image covers delta of the image subtends a solid angle of at least
+        # delta W H cos^3(theta_c) / (fx fy) (theta_c: angle to the image corner), and a
+        # disc of radius r at distance D subtends at most pi r^2 / D^2: so R_o lies within
+        # D_max of the camera positions. Clip each sample's footprint to that distance.
+        tan_c = math.hypot(cam.width / 2 / cam.fx, cam.height / 2 / cam.fy)
+        omega = task.delta * cam.width * cam.height / (cam.fx * cam.fy) / (1 + tan_c**2) ** 1.5
+        d_max = float(radii[-1]) * math.sqrt(math.pi / omega)
+        Tk = Tc[hit_o][keep_o]
+        pts = [P[:, :2], G[:, :2]]
+        for u, v in ((0.0, 0.0), (cam.width, 0.0), (0.0, cam.height), (cam.width, cam.height)):
+            ray_c = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
+            ray = Tk[:, :3, :3] @ ray_c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = -Tk[:, 2, 3] / ray[:, 2]
+            good = (ray[:, 2] < 0) & np.isfinite(s)
+            off = s[good, None] * ray[good, :2]
+            dist = np.linalg.norm(off, axis=1, keepdims=True)
+            off = off * np.minimum(1.0, d_max / np.maximum(dist, 1e-12))
+            pts.append(Tk[good, :2, 3] + off)
+        pts = np.concatenate(pts, 0)
         if len(pts) == 0:
             raise ReachmapError("no arm configuration reaches the ground: both maps are empty "
                                 "(check body_height, the tool and the camera frames)")
-        m = cfg.margin + radii[-1] * 0.0
+        m = cfg.margin
         ext = (pts[:, 0].min() - m, pts[:, 0].max() + m, pts[:, 1].min() - m,
                pts[:, 1].max() + m)
     else:

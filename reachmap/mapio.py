@@ -671,12 +671,30 @@ def _attr(f: h5py.File, name: str, kind: str, required: bool = True) -> Any:
     raise AssertionError(kind)  # pragma: no cover
 
 
+def _get(f: h5py.File, name: str, what: str) -> Any:
+    try:
+        exists = name in f
+    except Exception:  # noqa: BLE001
+        exists = False
+    if not exists:
+        raise _Invalid(name, f"missing {what}")
+    try:
+        return f[name]
+    except Exception as e:  # noqa: BLE001
+        raise _Invalid(name, f"cannot open {what} (file corrupted?): {_reason(e)}") from None
+
+
 def _dataset(f: h5py.File, name: str) -> h5py.Dataset:
-    obj = f.get(name)
-    if obj is None:
-        raise _Invalid(name, "missing dataset")
+    obj = _get(f, name, "dataset")
     if not isinstance(obj, h5py.Dataset):
         raise _Invalid(name, "is not a dataset")
+    return obj
+
+
+def _group(f: h5py.File, name: str) -> h5py.Group:
+    obj = _get(f, name, "group")
+    if not isinstance(obj, h5py.Group):
+        raise _Invalid(name, "is not a group")
     return obj
 
 
@@ -782,15 +800,13 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool) -> Re
     _check_joint_names(names)
     _check_arrays(a, len(names))
 
-    extra: dict[str, Any] = {}
-    b = f.get("/build")
-    if b is not None and "stats_json" in b.attrs:
-        v = b.attrs["stats_json"]
-        if isinstance(v, bytes):
-            v = v.decode("utf-8")
-        if not isinstance(v, str):
-            raise _Invalid("/build", "attribute stats_json must be a string")
-        extra = _from_json("/build stats_json", v)
+    b = _group(f, "/build")
+    if "stats_json" not in b.attrs:
+        raise _Invalid("/build", "missing attribute stats_json")
+    v = b.attrs["stats_json"]
+    if not isinstance(v, str):
+        raise _Invalid("/build", "attribute stats_json must be a string")
+    extra = _from_json("/build stats_json", v)
 
     return ReachMap(
         robot=robot,

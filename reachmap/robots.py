@@ -8,7 +8,6 @@ numerical core takes the resulting :class:`~reachmap.robot.RobotModel`.
 
 from __future__ import annotations
 
-import hashlib
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -16,6 +15,7 @@ from pathlib import Path
 
 from .config import RobotConfig
 from .errors import ConfigError, ReachmapError, choices
+from .mapio import robot_sha256
 from .robot import RobotModel, build_robot
 from .urdfgen import erd_share_dir
 
@@ -41,15 +41,6 @@ class RobotSource:
     @property
     def sha256(self) -> str:
         return robot_sha256(self.urdf_text, self.toml_text)
-
-
-def robot_sha256(urdf_text: str, toml_text: str) -> str:
-    """SHA-256 (hex) over the UTF-8 bytes of ``urdf_text + "\\0" + toml_text``."""
-    h = hashlib.sha256()
-    h.update(urdf_text.encode("utf-8"))
-    h.update(b"\0")
-    h.update(toml_text.encode("utf-8"))
-    return h.hexdigest()
 
 
 def _builtin_dir() -> Path:

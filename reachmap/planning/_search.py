@@ -4,7 +4,8 @@ Notation: a *two-leg problem* is ``min_x c(S, x) + c(x, E)`` over body poses x i
 region of a world target T (R_m(T)); the first leg may be a forced move (the lower-branch
 repositioning). Its minimisers lie on the boundary of the region or, when the straight
 segment S-E crosses the region, on that segment; the candidates enumerated are therefore
-(1) boundary positions of R_m x the yaw set, (2) samples of the segment S-E inside the disc
+(1) boundary positions of R_m x the yaw set (yaws visited in increasing lower bound,
+from an annulus ``enc = (cx, cy, r_in, r_out)`` in B that encloses R_m), (2) samples of the segment S-E inside the disc
 of radius rho_max around T x the yaw set, kept when they are members, (3) E itself and
 (4) optionally S itself, when members. Ties (values within ``tol``) go to the candidate with
 the cheaper first leg ("stop as soon as possible").
@@ -120,6 +121,68 @@ def _d_lb(sx: float, sy: float, ex: float, ey: float, tx: float, ty: float, rmin
 
 
 @njit(cache=True, inline="always")
+def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
+                    rad: float) -> float:
+    """min over X on the circle |X - T| = rad of |A - X| + |X - B| (32 samples + golden)."""
+    best = np.inf
+    bphi = 0.0
+    n = 32
+    for k in range(n):
+        phi = 2.0 * math.pi * k / n
+        x = tx + rad * math.cos(phi)
+        y = ty + rad * math.sin(phi)
+        v = math.sqrt((ax - x) ** 2 + (ay - y) ** 2) + math.sqrt((bx - x) ** 2 + (by - y) ** 2)
+        if v < best:
+            best = v
+            bphi = phi
+    lo = bphi - 2.0 * math.pi / n
+    hi = bphi + 2.0 * math.pi / n
+    g = 0.6180339887498949
+    c = hi - g * (hi - lo)
+    d = lo + g * (hi - lo)
+
+    def f(phi: float) -> float:
+        x = tx + rad * math.cos(phi)
+        y = ty + rad * math.sin(phi)
+        return math.sqrt((ax - x) ** 2 + (ay - y) ** 2) + math.sqrt((bx - x) ** 2 + (by - y) ** 2)
+
+    fc = f(c)
+    fd = f(d)
+    for _ in range(40):
+        if fc < fd:
+            hi = d
+            d = c
+            fd = fc
+            c = hi - g * (hi - lo)
+            fc = f(c)
+        else:
+            lo = c
+            c = d
+            fc = fd
+            d = lo + g * (hi - lo)
+            fd = f(d)
+    return min(best, fc, fd)
+
+
+@njit(cache=True, inline="always")
+def _annulus_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
+                     rmin: float, rmax: float) -> float:
+    """min over X in the annulus rmin <= |X - T| <= rmax of |A - X| + |X - B| [m]."""
+    dx = bx - ax
+    dy = by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 < 1e-18 else max(0.0, min(1.0, ((tx - ax) * dx + (ty - ay) * dy) / L2))
+    dnear = math.sqrt((ax + t * dx - tx) ** 2 + (ay + t * dy - ty) ** 2)
+    da = math.sqrt((ax - tx) ** 2 + (ay - ty) ** 2)
+    db = math.sqrt((bx - tx) ** 2 + (by - ty) ** 2)
+    if dnear <= rmax and max(da, db) >= rmin:
+        return math.sqrt(L2)
+    if dnear > rmax:
+        return _circle_two_leg(ax, ay, bx, by, tx, ty, rmax) - 1e-9
+    return _circle_two_leg(ax, ay, bx, by, tx, ty, rmin) - 1e-9
+
+
+@njit(cache=True, inline="always")
 def _better(v: float, f: float, vmin: float, bf: float, exact_ties: bool,
             tol: float) -> bool:
     if exact_ties:
@@ -130,8 +193,8 @@ def _better(v: float, f: float, vmin: float, bf: float, exact_ties: bool,
 @njit(cache=True, inline="always")
 def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: float,
                   tx: float, ty: float, forced: bool, include_start: bool, spec: tuple,
-                  pb: np.ndarray, yaws: np.ndarray, add_start_yaw: bool, hs: float,
-                  rmin: float, rmax: float, power: int, beta: float, gamma: float,
+                  pb: np.ndarray, enc: np.ndarray, yaws: np.ndarray, add_start_yaw: bool,
+                  hs: float, rmin: float, rmax: float, power: int, beta: float, gamma: float,
                   tol: float, exact_ties: bool) -> tuple[float, float, float, float, float]:
     """(value, first-leg cost, x, y, yaw) of the best candidate; value = inf if none.
 
@@ -147,7 +210,6 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
     end_free = rmin <= de <= rmax
     move_lb = (0.0 if start_free else 1.0) + (0.0 if end_free else 1.0)
     dlb = _d_lb(sx, sy, ex, ey, tx, ty, rmin, rmax, power)
-    glb = move_lb + gamma * (dlb + beta * _rot(sa, ea))
     vmin = np.inf
     bv = np.inf
     bf = np.inf
@@ -172,32 +234,29 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
                 ba = a
             vmin = min(vmin, v)
     nyaw = yaws.shape[0] + (1 if add_start_yaw else 0)
-    ie = -1  # index of the end yaw in yaws, tried early
-    for k in range(yaws.shape[0]):
-        if abs(math.sin(0.5 * (yaws[k] - ea))) < 1e-12:
-            ie = k
-            break
-    order = np.empty(nyaw, dtype=np.int64)
-    pos = 0
-    if add_start_yaw:  # order: start yaw, end yaw, the others
-        order[pos] = yaws.shape[0]
-        pos += 1
-    if ie >= 0:
-        order[pos] = ie
-        pos += 1
-    for k in range(yaws.shape[0]):
-        if k != ie:
-            order[pos] = k
-            pos += 1
+    ylbs = np.empty(nyaw)  # per-yaw lower bounds from the region's enclosing annulus
+    for k in range(nyaw):
+        a = sa if k == yaws.shape[0] else yaws[k]
+        c = math.cos(a)
+        s = math.sin(a)
+        wx = tx - (c * enc[0] - s * enc[1])
+        wy = ty - (s * enc[0] + c * enc[1])
+        if power == 1:
+            dk = _annulus_two_leg(sx, sy, ex, ey, wx, wy, enc[2], enc[3])
+        else:
+            dmid = _dl(0.5 * (sx + ex), 0.5 * (sy + ey), wx, wy, enc[2], enc[3])
+            dk = 0.5 * ((ex - sx) ** 2 + (ey - sy) ** 2) + 2.0 * dmid * dmid
+        ylbs[k] = move_lb + gamma * (max(dk, dlb) + beta * (_rot(sa, a) + _rot(a, ea)))
+    order = np.argsort(ylbs)
     for kk in range(nyaw):
         k = order[kk]
         a = sa if k == yaws.shape[0] else yaws[k]
-        ylb = move_lb + gamma * (dlb + beta * (_rot(sa, a) + _rot(a, ea)))
+        ylb = ylbs[k]
         if exact_ties:
             if ylb > vmin + tol:
-                continue
+                break
         elif ylb >= vmin - 1e-12:
-            continue
+            break
         c = math.cos(a)
         s = math.sin(a)
         for i in range(ns):
@@ -216,8 +275,6 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
                 ba = a
             vmin = min(vmin, v)
         if not exact_ties and vmin <= ylb + 1e-12:
-            if vmin <= glb + 1e-12:
-                break
             continue
         for i in range(pb.shape[0]):
             x = tx - (c * pb[i, 0] - s * pb[i, 1])
@@ -231,16 +288,14 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
                 by = y
                 ba = a
             vmin = min(vmin, v)
-        if not exact_ties and vmin <= glb + 1e-12:
-            break
     return bv, bf, bx, by, ba
 
 
 @njit(parallel=True, cache=True)
 def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-                  include_start: bool, spec: tuple, pb: np.ndarray, yaws: np.ndarray,
-                  add_start_yaw: bool, hs: float, rmin: float, rmax: float, power: int,
-                  beta: float, gamma: float, tol: float, exact_ties: bool
+                  include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
+                  yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
+                  power: int, beta: float, gamma: float, tol: float, exact_ties: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
     m = starts.shape[0]
@@ -250,8 +305,8 @@ def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, for
     for k in prange(m):
         v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
                                       end[1], end[2], tx, ty, forced, include_start, spec,
-                                      pb, yaws, add_start_yaw, hs, rmin, rmax, power, beta,
-                                      gamma, tol, exact_ties)
+                                      pb, enc, yaws, add_start_yaw, hs, rmin, rmax, power,
+                                      beta, gamma, tol, exact_ties)
         vals[k] = v
         firsts[k] = f
         poses[k, 0] = x
@@ -373,3 +428,34 @@ def pair_cost(a: np.ndarray, b: np.ndarray, power: int, beta: float, gamma: floa
 def pair_dist(a: np.ndarray, b: np.ndarray, power: int, beta: float) -> float:
     """d(a, b) for two poses (3,)."""
     return _dist(a[0], a[1], a[2], b[0], b[1], b[2], power, beta)
+
+
+@njit(parallel=True, cache=True)
+def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
+                       yaws: np.ndarray, c0: np.ndarray, cu: np.ndarray, tx: float,
+                       ty: float, xm: np.ndarray, use_p: bool, beta: float, gamma: float,
+                       rmin: float, rmax: float, end_free: bool) -> np.ndarray:
+    """Euclidean lower bounds using the exact two-leg distance through the annulus.
+
+    ``idx`` are flat (point, yaw) indices into the arrays of :func:`lower_bounds`.
+    """
+    k = yaws.shape[0]
+    out = np.empty(idx.shape[0])
+    end_move = 0.0 if end_free else 1.0
+    for q in prange(idx.shape[0]):
+        f = idx[q]
+        i = f // k
+        j = f - i * k
+        a = yaws[j]
+        c = math.cos(a)
+        s = math.sin(a)
+        x = tx - (c * pts[i, 0] - s * pts[i, 1])
+        y = ty - (s * pts[i, 0] + c * pts[i, 1])
+        d = _annulus_two_leg(x, y, xm[0], xm[1], tx, ty, rmin, rmax)
+        vl = 1.0 + end_move + gamma * (d + beta * _rot(a, xm[2]))
+        if use_p:
+            p = pvals[i]
+            out[q] = c0[f] + p * cu[f] + (1.0 - p) * vl
+        else:
+            out[q] = c0[f] + vl
+    return out

@@ -56,6 +56,8 @@ class SearchConfig:
         refine_radius: Radius of the refinement neighbourhood around the best k1 [m].
         segment_step: Spacing of the straight-segment samples, in region resolutions [-].
         tie_tol: Objective values closer than this are ties [energy units].
+        gap_tol: Branch-and-bound stops when no lower bound is below the best value minus
+            this; the plan is then within gap_tol of the best candidate [energy units].
         chunk: Candidates evaluated exactly per branch-and-bound round [-].
         max_verify: Re-planning tries at most this many candidates with the verifier [-].
     """
@@ -65,12 +67,13 @@ class SearchConfig:
     refine_radius: float = 0.10
     segment_step: float = 0.5
     tie_tol: float = 1e-3
+    gap_tol: float = 0.02
     chunk: int = 64
     max_verify: int = 256
 
     def __post_init__(self) -> None:
         for k in ("yaw_step_deg", "fine_yaw_step_deg", "refine_radius", "segment_step",
-                  "tie_tol"):
+                  "tie_tol", "gap_tol"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v < 0:
@@ -410,7 +413,7 @@ class DeterministicPlanner(_Planner):
             y3 = np.unique(np.concatenate([y3, [_wrap(float(x0[2]))]]))
         vals, firsts, poses = ks.two_leg_batch(
             x0[None, :], xm, float(t[0]), float(t[1]), False, True, self.regions.rm_spec(), pb,
-            y3, add, self._hs(), *self.regions.rm_radial_range(), power, beta, gamma,
+            self.regions.rm_enclosing(), y3, add, self._hs(), *self.regions.rm_radial_range(), power, beta, gamma,
             self.search.tie_tol, True)
         if not np.isfinite(vals[0]):
             raise InfeasibleProblem("R_m", "R_m(X_w) has no candidate body pose")
@@ -452,7 +455,8 @@ class _TwoStagePlanner(_Planner):
         if bool(in_ro(reg, x0, t)[0]):
             p0 = float(self.probability_fast(x0, t)[0]) if self.use_p else 0.0
             g, f, x3 = ks.two_leg_batch(x0[None, :], xm, float(t[0]), float(t[1]), True, False,
-                                        reg.rm_spec(), pb, y3, add, self._hs(), rmin, rmax,
+                                        reg.rm_spec(), pb, reg.rm_enclosing(), y3, add, self._hs(),
+                                        rmin, rmax,
                                         power, beta, gamma, self.search.tie_tol, False)
             cu0 = float(ks.pair_cost(x0, xm, power, beta, gamma, False))
             e0 = p0 * cu0 + (1 - p0) * g[0] if self.use_p else g[0]
@@ -478,8 +482,8 @@ class _TwoStagePlanner(_Planner):
                               t[1] - (s * pts[i, 0] + c * pts[i, 1]), a])
         g, _, x3 = ks.two_leg_batch(np.ascontiguousarray(xs), xm, float(t[0]), float(t[1]),
                                     True, False, self.regions.rm_spec(),
-                                    self.regions.rm_boundary(), y3, add, self._hs(), rmin,
-                                    rmax, power, beta, gamma, self.search.tie_tol, False)
+                                    self.regions.rm_boundary(), self.regions.rm_enclosing(),
+                                    y3, add, self._hs(), rmin, rmax, power, beta, gamma, self.search.tie_tol, False)
         if self.use_p:
             p = pv[i]
             e = c0[take] + p * cu[take] + (1.0 - p) * g
@@ -503,7 +507,7 @@ class _TwoStagePlanner(_Planner):
                                                               self.search.refine_radius)
         lbs = ks.lower_bounds(pts, pv, yaws, float(t[0]), float(t[1]), x0, xm, self.use_p,
                               power, beta, gamma, rmin, rmax, end_free, fx, fy, fr)
-        lbs = tuple(v.ravel() for v in lbs)
+        lbs = tuple(np.ascontiguousarray(v.ravel()) for v in lbs)
         lb, c0, _ = lbs
         if not np.isfinite(lb).any():
             return None
@@ -516,19 +520,36 @@ class _TwoStagePlanner(_Planner):
                 for k, ek, gk, xk in zip(take, e, g, x3, strict=True):
                     known[int(k)] = (float(ek), float(gk), xk)
 
-        # phase 1: the minimum
+        # phase 1: the minimum (to within gap_tol)
+        gap = max(self.search.gap_tol, 1e-12)
         done = np.zeros(len(lb), dtype=bool)
         first = np.array([int(np.argmin(lb))])
         best_e = ub
-        if lb[first[0]] < ub - 1e-12:
+        if lb[first[0]] < ub - gap:
             evaluate(first)
             done[first] = True
             best_e = min(ub, known[int(first[0])][0])
+        tight = np.zeros(len(lb), dtype=bool)
+        euclid = power == 1
+        step = 4
+
+        def tighten(sel: np.ndarray) -> None:
+            sel = sel[~tight[sel]]
+            if euclid and len(sel):
+                lb[sel] = np.maximum(lb[sel], ks.tight_lower_bounds(
+                    sel.astype(np.int64), pts, pv, yaws, c0, lbs[2], float(t[0]), float(t[1]),
+                    xm, self.use_p, beta, gamma, rmin, rmax, end_free))
+            tight[sel] = True
+
         while True:
-            cand = np.nonzero((lb < best_e - 1e-12) & ~done)[0]
+            cand = np.nonzero((lb < best_e - gap) & ~done)[0]
+            if len(cand) and not tight[cand].all():
+                tighten(cand)
+                cand = cand[lb[cand] < best_e - 1e-12]
             if len(cand) == 0:
                 break
-            take = cand[np.argsort(lb[cand], kind="stable")[: self.search.chunk]]
+            take = cand[np.argsort(lb[cand], kind="stable")[:step]]
+            step = min(4 * step, self.search.chunk)
             evaluate(take)
             done[take] = True
             best_e = min(best_e, min(known[int(k)][0] for k in take))
@@ -539,10 +560,15 @@ class _TwoStagePlanner(_Planner):
             return None
         # phase 2: the cheapest first move among the ties
         ties = np.nonzero(lb <= e_min + tol)[0]
+        tighten(ties)
+        ties = ties[lb[ties] <= e_min + tol]
         ties = ties[np.argsort(c0[ties], kind="stable")]
         win = None
-        for s0 in range(0, len(ties), self.search.chunk):
-            chunk = ties[s0: s0 + self.search.chunk]
+        s0, step = 0, 4
+        while s0 < len(ties):
+            chunk = ties[s0: s0 + step]
+            s0 += step
+            step = min(4 * step, self.search.chunk)
             evaluate(chunk)
             for k in chunk:
                 if known[int(k)][0] <= e_min + tol:

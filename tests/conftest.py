@@ -1,0 +1,57 @@
+"""Shared fixtures: robots are loaded once per session; a small real map is built once."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+@pytest.fixture(scope="session")
+def spot_source():
+    from reachmap.robots import read_robot
+
+    return read_robot("spot_z1")
+
+
+@pytest.fixture(scope="session")
+def spot(spot_source):
+    from reachmap.robots import load_robot
+
+    return load_robot(spot_source)
+
+
+@pytest.fixture(scope="session")
+def b1():
+    from reachmap.robots import load_robot
+
+    return load_robot("b1_z1")
+
+
+@pytest.fixture(scope="session")
+def small_map(spot, spot_source):
+    """A real spot_z1 map on a coarse grid (4 cm, radii 0.20 and 0.30 m): fast to build."""
+    from reachmap.build import BuildConfig, build_maps
+    from reachmap.config import GridConfig
+
+    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
+                      n_samples=30_000, seed=1)
+    return build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                      cfg)
+
+
+@pytest.fixture(scope="session")
+def small_map_file(small_map, tmp_path_factory):
+    from reachmap.mapio import save_map
+
+    p = tmp_path_factory.mktemp("maps") / "spot_small.h5"
+    save_map(small_map, p)
+    return p
+
+
+@pytest.fixture()
+def rng():
+    return np.random.default_rng(12345)
