@@ -36,7 +36,13 @@ import numpy as np
 from . import __version__
 from .config import GridConfig
 from .errors import ReachmapError
-from .ik import IKResult, solve_pointat_batch, solve_view_batch
+from .ik import (
+    IKResult,
+    roll_variants,
+    solve_pointat_batch,
+    solve_view_batch,
+    tool_roll_joints,
+)
 from .kinematics import fk_batch
 from .maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
 from .nsv import _area_ratio
@@ -54,7 +60,9 @@ class BuildConfig:
     collision: bool = True  # reject witnesses in collision (coal)
     seed: int = 0  # random seed of the forward samples
     n_samples: int = 200_000  # forward samples (before collision filtering)
-    max_seeds: int = 8  # seeds per cell in continuation
+    max_seeds: int = 8  # neighbour witnesses tried per frontier cell
+    sample_seeds: int = 16  # nearest forward samples also tried per frontier cell
+    roll_variants: int = 8  # tool-roll angles tried for each EPMC solution
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 40  # DLS iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
@@ -117,8 +125,10 @@ class _Flood:
 
     def __init__(self, shape: tuple[int, int], nq: int,
                  solve: Callable[[np.ndarray, np.ndarray], IKResult],
-                 collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int):
+                 collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int,
+                 extra: Callable[[np.ndarray], np.ndarray] | None = None):
         self.shape = shape
+        self.extra = extra
         self.solve = solve
         self.collide = collide
         self.max_seeds = max_seeds
@@ -184,9 +194,31 @@ class _Flood:
             if len(cells) == 0:
                 return
             self.seen[front] = cnt[front]
-            self.attempt(cells, self.neighbour_seeds(cells))
+            seeds = self.neighbour_seeds(cells)
+            if self.extra is not None:
+                seeds = np.concatenate([seeds, self.extra(cells)], axis=1)
+            self.attempt(cells, seeds)
             if progress is not None:
                 progress(int(self.layer.feasible.sum()))
+
+
+class _SampleSeeds:
+    """Seeds for a cell: the forward samples whose ground hit lies nearest its centre."""
+
+    def __init__(self, hits: np.ndarray, Q: np.ndarray, x: np.ndarray, y: np.ndarray, k: int):
+        from scipy.spatial import cKDTree
+
+        self.Q, self.x, self.y = Q, x, y
+        self.k = min(k, len(Q))
+        self.tree = cKDTree(hits[:, :2]) if len(Q) else None
+
+    def __call__(self, cells: np.ndarray) -> np.ndarray:
+        nq = self.Q.shape[1]
+        if self.tree is None or self.k == 0:
+            return np.full((len(cells), 0, nq), np.nan)
+        pts = np.stack([self.x[cells[:, 0]], self.y[cells[:, 1]]], 1)
+        _, idx = self.tree.query(pts, k=self.k)
+        return self.Q[np.asarray(idx).reshape(len(cells), self.k)]
 
 
 def _stage_path(ckpt: Path, name: str) -> Path:
@@ -324,15 +356,38 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             progress(stage, done, total, info)
 
     # ----- R_m
+    roll = tool_roll_joints(robot)
+
     def solve_m(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
         tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
-        return solve_pointat_batch(robot, tg, seeds, max_iter=cfg.pointat_iters)
+        res = solve_pointat_batch(robot, tg, seeds, max_iter=cfg.pointat_iters)
+        if len(roll) == 0 or not res.ok.any():
+            return res
+        # Joints that spin the tool about its axis leave EPMC unchanged but not collisions
+        # or joint-limit margins: offer each solution at several roll angles, re-evaluated
+        # exactly (no iteration) at the cell centre.
+        n, s, nq = res.q.shape
+        best = np.argmax(np.where(res.ok, res.quality, -np.inf), axis=1)
+        has = res.ok.any(axis=1)
+        Qb = res.q[np.arange(n), best]
+        V = roll_variants(robot, Qb[has], roll, cfg.roll_variants)
+        ev = solve_pointat_batch(robot, tg[has], V, max_iter=0)
+        q = np.concatenate([res.q, np.full((n, V.shape[1], nq), np.nan)], axis=1)
+        ok = np.concatenate([res.ok, np.zeros((n, V.shape[1]), bool)], axis=1)
+        qual = np.concatenate([res.quality, np.full((n, V.shape[1]), -np.inf)], axis=1)
+        aux = np.concatenate([res.aux, np.full((n, V.shape[1], 2), np.nan)], axis=1)
+        q[has, s:] = ev.q
+        ok[has, s:] = ev.ok
+        qual[has, s:] = ev.quality
+        aux[has, s:] = ev.aux
+        return IKResult(q, ok, qual, aux)
 
     report("R_m", 0, "forward sampling done")
     lay_m = _load_stage(ckpt, "manipulation", shape, nq) if ckpt else None
     if lay_m is None:
         t0 = time.perf_counter()
-        fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds)
+        fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
+                    _SampleSeeds(P, Qm, x, y, cfg.sample_seeds))
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
@@ -347,6 +402,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     layers_o: list[_Layer] = []
     cells_o, okc_o = _cells_of(G, x, y)
     c_fs, s_fs = _group_seeds(cells_o[okc_o], Qo[okc_o], 1, shape)
+    seeds_o = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds)
     for k, r in enumerate(radii):
         name = f"observation_{k:02d}"
         stage = f"R_o r={r:.2f}"
@@ -359,7 +415,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
                                         good=cfg.view_good)
 
-            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds)
+            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds, seeds_o)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)

@@ -87,16 +87,60 @@ def _solve3(A, b):
     return x
 
 
+@nb.njit(cache=True)
+def _chol_solve(A, b, n):
+    """Solve the SPD system A x = b in place (Cholesky; A and b are overwritten)."""
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        d = math.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * b[k]
+        b[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * b[k]
+        b[i] = s / A[i, i]
+    return b
+
+
 # --------------------------------------------------------------------------- pointing
+
+
+@nb.njit(cache=True)
+def _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
+                      target, dmid, dhalf, oR, op, a, pt, e):
+    """Residual e = target - (tip + d a) with d = dmid + dhalf sin(t); returns |e|."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+    _mv3(R, tax, a)
+    d = dmid + dhalf * math.sin(t)
+    for r in range(3):
+        pt[r] = p[r] + d * a[r]
+        e[r] = target[r] - pt[r]
+    return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 @nb.njit(cache=True)
 def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lower, upper,
                  fj, fR, fp, tax, target, dmin, dmax, max_iter, tol, lam, k_null, qout):
-    """DLS for 'tip + d * axis = target' with d in [dmin, dmax]. Returns (d, residual).
+    """Levenberg-Marquardt for 'tip + d * axis = target' with d in [dmin, dmax].
 
-    d = dmid + dhalf sin(t) keeps d inside the band without clamping; the iterate with
-    the smallest residual is returned.
+    d = dmid + dhalf sin(t) keeps d inside the band without clamping; joints are clamped to
+    their limits; the damping adapts (halved after a successful step, quadrupled after a
+    rejected one). Once the residual is below 1e-3 m a small null-space pull towards
+    mid-range joints is added. Each iteration costs one FK (plus one for the trial).
+    Returns (d [m], residual [m]) of the best iterate, written to qout.
     """
     nj = q0.shape[0]
     q = q0.copy()
@@ -104,10 +148,6 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
     dmid = 0.5 * (dmin + dmax)
     dhalf = 0.5 * (dmax - dmin)
     t = 0.0
-    d = dmid
-    best_err = 1e18
-    best_d = d
-    best_q = q.copy()
     oR = np.empty((nj, 3, 3))
     op = np.empty((nj, 3))
     J = np.empty((6, nj))
@@ -119,20 +159,14 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
     e = np.empty(3)
     z = np.zeros(nj + 1)
     Jz = np.empty(3)
-    err = 1e9
+    qt = np.empty(nj)
+    a2 = np.empty(3)
+    pt2 = np.empty(3)
+    e2 = np.empty(3)
+    mu = lam
+    err = _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
+                            tax, target, dmid, dhalf, oR, op, a, pt, e)
     for _ in range(max_iter):
-        _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-        R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-        _mv3(R, tax, a)
-        for r in range(3):
-            pt[r] = p[r] + d * a[r]
-        for r in range(3):
-            e[r] = target[r] - pt[r]
-        err = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        if err < best_err:
-            best_err = err
-            best_d = d
-            best_q[:] = q
         if err < tol:
             break
         _point_jacobian(oR, op, axis, jtype, support, fj, pt, J)
@@ -146,31 +180,52 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
                 s = 0.0
                 for k in range(nj + 1):
                     s += Ja[r, k] * Ja[c, k]
-                A[r, c] = s + (lam * lam if r == c else 0.0)
+                A[r, c] = s + (mu * mu if r == c else 0.0)
         y = _solve3(A, e)
-        # null-space pull towards mid-range joints: dq0 projected with I - J^+ J
-        for k in range(nj):
-            h = 0.5 * (upper[k] - lower[k])
-            if h > 0:
-                z[k] = k_null * (qmid[k] - q[k]) / (h * h)
-        for r in range(3):
-            acc = 0.0
-            for k in range(nj + 1):
-                acc += Ja[r, k] * z[k]
-            Jz[r] = acc
-        w = _solve3(A, Jz)
-        for k in range(nj + 1):
-            step = z[k]
+        use_null = err < 1e-3 and k_null > 0
+        if use_null:
+            for k in range(nj):
+                h = 0.5 * (upper[k] - lower[k])
+                z[k] = k_null * (qmid[k] - q[k]) / (h * h) if h > 0 else 0.0
             for r in range(3):
-                step += Ja[r, k] * (y[r] - w[r])
+                acc = 0.0
+                for k in range(nj + 1):
+                    acc += Ja[r, k] * z[k]
+                Jz[r] = acc
+            w = _solve3(A, Jz)
+        for k in range(nj + 1):
+            step = 0.0
+            if use_null:
+                step = z[k]
+                for r in range(3):
+                    step -= Ja[r, k] * w[r]
+            for r in range(3):
+                step += Ja[r, k] * y[r]
             if k < nj:
-                q[k] += step
+                qt[k] = q[k] + step
             else:
-                t += step
-        _clamp(q, lower, upper)
-        d = dmid + dhalf * math.sin(t)
-    qout[:] = best_q
-    return best_d, best_err
+                t2 = t + step
+        _clamp(qt, lower, upper)
+        err2 = _pointat_residual(qt, t2, parent, rot, pos, axis, jtype, base_rot, base_pos, fj,
+                                 fR, fp, tax, target, dmid, dhalf, oR, op, a2, pt2, e2)
+        if err2 < err:
+            q[:] = qt
+            t = t2
+            err = err2
+            for r in range(3):
+                a[r] = a2[r]
+                pt[r] = pt2[r]
+                e[r] = e2[r]
+            mu = max(mu * 0.5, 1e-5)
+        else:
+            mu *= 4.0
+            if mu > 10.0:
+                break
+            # restore the joint frames of the current iterate for the next Jacobian
+            _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                              fp, tax, target, dmid, dhalf, oR, op, a, pt, e)
+    qout[:] = q
+    return dmid + dhalf * math.sin(t), err
 
 
 @nb.njit(cache=True, parallel=True)
@@ -371,6 +426,7 @@ def _pose_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lo
     op = np.empty((nj, 3))
     J = np.empty((6, nj))
     e = np.empty(6)
+    y = np.empty(6)
     A = np.empty((6, 6))
     ep = 1e9
     er = 1e9
@@ -404,7 +460,9 @@ def _pose_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lo
                 for k in range(nj):
                     s += J[r, k] * J[c, k]
                 A[r, c] = s + (lam * lam if r == c else 0.0)
-        y = np.linalg.solve(A, e)
+        for r in range(6):
+            y[r] = e[r]
+        _chol_solve(A, y, 6)
         for k in range(nj):
             s = 0.0
             for r in range(6):
@@ -518,3 +576,51 @@ def solve_pose_batch(robot: RobotModel, frame, targets: np.ndarray, seeds: np.nd
                 *chain_args(ch), ch.support, ch.lower, ch.upper, frame.joint, frame.rot,
                 frame.pos, max_iter, tol, lam, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
+
+
+def tool_roll_joints(robot: RobotModel, n_test: int = 5, seed: int = 0) -> np.ndarray:
+    """Joints that only spin the tool about its own axis (EPMC cannot see them).
+
+    A joint qualifies when its motion moves neither the tool tip nor a point 0.1 m along
+    the tool axis, at several random configurations. For the Z1 with the torch along the
+    flange this is joint 6. Returns their indices, (k,) int.
+    """
+    ch = robot.chain
+    rng = np.random.default_rng(seed)
+    nj = ch.nq
+    keep = np.ones(nj, dtype=bool)
+    for _ in range(n_test):
+        q = rng.uniform(ch.lower, ch.upper)
+        oR, op = np.empty((nj, 3, 3)), np.empty((nj, 3))
+        _fk(q, *chain_args(ch), oR, op)
+        R, p = _frame_pose(oR, op, ch.base_rot, ch.base_pos, robot.tool.joint, robot.tool.rot,
+                           robot.tool.pos)
+        a = R @ robot.tool_axis
+        for point in (p, p + 0.1 * a):
+            J = np.empty((6, nj))
+            _point_jacobian(oR, op, ch.axis, ch.jtype, ch.support, robot.tool.joint, point, J)
+            keep &= np.abs(J[:3]).max(axis=0) < 1e-9
+        keep &= ch.support[robot.tool.joint]
+    return np.nonzero(keep)[0]
+
+
+def roll_variants(robot: RobotModel, Q: np.ndarray, joints: np.ndarray, n: int = 8
+                  ) -> np.ndarray:
+    """Copies of configurations with the tool-roll joints set to n values across their range.
+
+    Args:
+        Q: configurations [rad], (m, nq).
+        joints: indices from :func:`tool_roll_joints`.
+
+    Returns:
+        (m, 1 + n * len(joints), nq): the originals first, then the variants.
+    """
+    Q = np.asarray(Q, dtype=float)
+    out = [Q[:, None, :]]
+    for k in joints:
+        lo, hi = robot.chain.lower[k], robot.chain.upper[k]
+        vals = lo + (hi - lo) * (np.arange(n) + 0.5) / n
+        V = np.repeat(Q[:, None, :], n, axis=1)
+        V[:, :, k] = vals[None, :]
+        out.append(V)
+    return np.concatenate(out, axis=1)

@@ -32,9 +32,11 @@ import errno
 import hashlib
 import json
 import math
+import mmap
 import os
 import re
 import stat
+import struct
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -53,7 +55,9 @@ __all__ = [
     "FRAME",
     "UNITS",
     "MapWriteError",
+    "ATTRS_COVERED",
     "array_sha256",
+    "attrs_sha256",
     "load_map",
     "read_header",
     "robot_sha256",
@@ -81,6 +85,8 @@ _SHA_RE = re.compile(r"[0-9a-f]{64}")
 _REBUILD = "reachmap build --robot {robot} --out {path}"
 _ROOT_STR_ATTRS = ("robot", "robot_sha256", "config_json", "created_utc", "reachmap_version",
                    "frame", "units")
+#: The root attributes covered by ``attrs_sha256`` (see :func:`attrs_sha256`).
+ATTRS_COVERED = ("schema_version", "collision_checked", *_ROOT_STR_ATTRS)
 
 
 class MapWriteError(ReachmapError):
@@ -103,6 +109,26 @@ def robot_sha256(urdf_text: str, toml_text: str) -> str:
     neither text may contain NUL).
     """
     return hashlib.sha256((urdf_text + "\0" + toml_text).encode("utf-8")).hexdigest()
+
+
+def attrs_sha256(attrs: dict[str, Any], stats_json: str) -> str:
+    """SHA-256 protecting the root attributes (the ``attrs_sha256`` root attribute).
+
+    Defined as the lowercase hex SHA-256 of the UTF-8 bytes of the canonical JSON
+    ``json.dumps(obj, sort_keys=True, ensure_ascii=False, separators=(",", ":"))`` of the
+    object holding every root attribute of :data:`ATTRS_COVERED` (``schema_version`` and
+    ``collision_checked`` as integers, the others as strings) plus the key
+    ``"/build:stats_json"`` with the ``stats_json`` attribute of ``/build``. The texts of
+    variable-length string attributes live outside HDF5's checksummed metadata; this
+    digest is what detects their corruption.
+    """
+    obj: dict[str, Any] = {}
+    for k in ATTRS_COVERED:
+        v = attrs[k]
+        obj[k] = v if isinstance(v, str) else int(v)
+    obj["/build:stats_json"] = stats_json
+    text = json.dumps(obj, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def array_sha256(a: np.ndarray) -> str:
@@ -430,7 +456,9 @@ def _prepare(m: ReachMap) -> tuple[dict[str, Any], dict[str, np.ndarray], str]:
         "units": UNITS,
         "description": _ROOT_DESCRIPTION,
     }
-    return attrs, arrays, _to_json("extra", m.extra)
+    stats = _to_json("extra", m.extra)
+    attrs["attrs_sha256"] = attrs_sha256(attrs, stats)
+    return attrs, arrays, stats
 
 
 def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
@@ -453,9 +481,10 @@ def _write_file(tmp: str, m: ReachMap, attrs: dict[str, Any],
             f.attrs[k] = v
         for g, desc in _GROUPS.items():
             f.require_group(g).attrs["description"] = desc
-        text_type = h5py.string_dtype("utf-8")
         for (name, desc), text in zip(_TEXTS, (m.urdf_text, m.toml_text), strict=True):
-            d = f.create_dataset(name, data=text, dtype=text_type)
+            # Compact layout: the heap reference (with the text length) lives in the
+            # checksummed object header; the text itself is covered by robot_sha256.
+            d = _compact_text(f, name, text)
             d.attrs["units"] = "-"
             d.attrs["description"] = desc
         for spec in _DATASETS:
@@ -471,6 +500,19 @@ def _write_file(tmp: str, m: ReachMap, attrs: dict[str, Any],
             d.attrs["sha256"] = array_sha256(a)
         f["/build"].attrs["stats_json"] = stats
         f.flush()
+
+
+def _compact_text(f: h5py.File, name: str, text: str) -> h5py.Dataset:
+    """Create a scalar variable-length UTF-8 string dataset with compact layout."""
+    parent, _, leaf = name.rpartition("/")
+    tid = h5py.h5t.py_create(h5py.string_dtype("utf-8"), logical=True)
+    sid = h5py.h5s.create(h5py.h5s.SCALAR)
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_layout(h5py.h5d.COMPACT)
+    d = h5py.Dataset(h5py.h5d.create(f.require_group(parent or "/").id, leaf.encode("utf-8"),
+                                     tid, sid, dcpl=dcpl))
+    d[()] = text
+    return d
 
 
 def _fsync_path(p: str, directory: bool = False) -> None:
@@ -624,12 +666,73 @@ def _open(p: Path) -> Iterator[h5py.File]:
     except Exception as e:  # noqa: BLE001 - h5py raises OSError, sometimes others
         raise MapFormatError(f"{p}: {_open_failure(p, e)}") from None
     try:
+        _check_global_heaps(p)
+    except BaseException:
+        f.close()
+        raise
+    try:
         yield f
     finally:
         try:
             f.close()
         except Exception:  # noqa: BLE001, S110 - nothing to report at close
             pass
+
+
+_GCOL = b"GCOL\x01\x00\x00\x00"
+
+
+def _check_global_heaps(p: Path) -> None:
+    """Check the structure of the file's global heap collections before HDF5 parses them.
+
+    Variable-length strings live in global heap collections, the one HDF5 metadata block
+    without a checksum, and HDF5 can loop forever on a corrupted one (an object of
+    index 0 and size 0). Each collection (signature ``GCOL``, version 1) must be tiled
+    exactly by its objects, ending with the free-space object; otherwise the file is
+    reported as corrupted. Only files whose superblock uses 8-byte lengths are checked
+    (what h5py writes).
+    """
+    try:
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size < 16:
+                return
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                _walk_global_heaps(p, buf, size)
+    except (OSError, ValueError) as e:
+        raise MapFormatError(f"{p}: cannot read the file: {_reason(e)}") from None
+
+
+def _walk_global_heaps(p: Path, buf: mmap.mmap, size: int) -> None:
+    if buf[:8] != _SIGNATURE:
+        return
+    version = buf[8]
+    length_size = buf[14] if version in (0, 1) else buf[10]
+    if length_size != 8:
+        return
+    start = buf.find(_GCOL)
+    while start >= 0:
+        coll = struct.unpack_from("<Q", buf, start + 8)[0]
+        end = start + coll
+        if 4096 <= coll and end <= size and coll % 8 == 0:  # else not a heap (HDF5 errors)
+            pos = start + 16
+            seen: set[int] = set()
+            while pos < end:
+                if pos + 16 > end:
+                    break  # tail too small for an object header: free space
+                idx, _refs, _res, n = struct.unpack_from("<HHIQ", buf, pos)
+                if idx == 0:
+                    if n != end - pos:
+                        raise MapFormatError(f"{p}: corrupted HDF5 global heap (string "
+                                             f"storage) at byte {pos}")
+                    break
+                need = 16 + (n + 7) // 8 * 8
+                if idx in seen or pos + need > end:
+                    raise MapFormatError(f"{p}: corrupted HDF5 global heap (string storage) "
+                                         f"at byte {pos}")
+                seen.add(idx)
+                pos += need
+        start = buf.find(_GCOL, start + 8)
 
 
 def _open_failure(p: Path, e: BaseException) -> str:
@@ -657,6 +760,7 @@ def _attr(f: h5py.File, name: str, kind: str, required: bool = True) -> Any:
             v = v.decode("utf-8")
         if not isinstance(v, str):
             raise _Invalid(name, f"root attribute must be a string, got {type(v).__name__}")
+        _check_utf8(name, v)
         return v
     if kind == "int":
         if np.ndim(v) != 0 or isinstance(v, (bool, np.bool_)) or not isinstance(
@@ -682,6 +786,14 @@ def _get(f: h5py.File, name: str, what: str) -> Any:
         return f[name]
     except Exception as e:  # noqa: BLE001
         raise _Invalid(name, f"cannot open {what} (file corrupted?): {_reason(e)}") from None
+
+
+def _check_utf8(name: str, v: str) -> None:
+    """h5py decodes invalid UTF-8 with surrogate escapes; treat that as corruption."""
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError:
+        raise _Invalid(name, "text is not valid UTF-8 (file corrupted)") from None
 
 
 def _dataset(f: h5py.File, name: str) -> h5py.Dataset:
@@ -767,7 +879,22 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool) -> Re
             f"{p}: map was written with map schema version {version}, but this reachmap "
             f"reads schema version {SCHEMA_VERSION}; rebuild it with "
             f"`{_rebuild_hint(robot, p)}` (or pass force=True to try anyway)")
-    sha = _attr(f, "robot_sha256", "str")
+    s = {k: _attr(f, k, "str") for k in _ROOT_STR_ATTRS}
+    robot = s["robot"]
+    collision = _attr(f, "collision_checked", "bool")
+    b = _group(f, "/build")
+    if "stats_json" not in b.attrs:
+        raise _Invalid("/build", "missing attribute stats_json")
+    stats = b.attrs["stats_json"]
+    if not isinstance(stats, str):
+        raise _Invalid("/build", "attribute stats_json must be a string")
+    _check_utf8("/build stats_json", stats)
+    digest = _attr(f, "attrs_sha256", "str")
+    covered = {**s, "schema_version": version, "collision_checked": collision}
+    if attrs_sha256(covered, stats) != digest:
+        raise _Invalid("attrs_sha256", "root attributes do not match their checksum "
+                                       "(file corrupted or edited)")
+    sha = s["robot_sha256"]
     if not _SHA_RE.fullmatch(sha):
         raise _Invalid("robot_sha256", f"not a lowercase hex SHA-256: {sha!r}")
     if expected_sha256 is not None and sha != expected_sha256.strip().lower() and not force:
@@ -775,9 +902,6 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool) -> Re
             f"{p}: map was built for another robot description (robot_sha256 {sha[:12]}..., "
             f"expected {expected_sha256[:12]}...); rebuild it with "
             f"`{_rebuild_hint(robot, p)}` (or pass force=True to use it anyway)")
-    s = {k: _attr(f, k, "str") for k in _ROOT_STR_ATTRS}
-    robot = s["robot"]
-    collision = _attr(f, "collision_checked", "bool")
     if not robot:
         raise _Invalid("robot", "empty robot name")
     _check_iso8601(s["created_utc"])
@@ -794,19 +918,13 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool) -> Re
     if raw.ndim != 1:
         raise _Invalid("/joint_names", f"must be 1-D, got shape {raw.shape}")
     try:
-        names = tuple(b.decode("utf-8") for b in raw.tolist())
+        names = tuple(n.decode("utf-8") for n in raw.tolist())
     except UnicodeDecodeError:
         raise _Invalid("/joint_names", "not valid UTF-8") from None
     _check_joint_names(names)
     _check_arrays(a, len(names))
 
-    b = _group(f, "/build")
-    if "stats_json" not in b.attrs:
-        raise _Invalid("/build", "missing attribute stats_json")
-    v = b.attrs["stats_json"]
-    if not isinstance(v, str):
-        raise _Invalid("/build", "attribute stats_json must be a string")
-    extra = _from_json("/build stats_json", v)
+    extra = _from_json("/build stats_json", stats)
 
     return ReachMap(
         robot=robot,
@@ -883,6 +1001,8 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     Returns a dict with keys ``path``, ``file_size`` [bytes], ``schema_version``,
     ``schema_supported`` (bool), ``robot``, ``robot_sha256``, ``created_utc``,
     ``reachmap_version``, ``collision_checked``, ``frame``, ``units``, ``config`` (dict),
+    ``attrs_intact`` (whether the root attributes match ``attrs_sha256``; ``None`` when
+    that cannot be checked),
     ``build`` (dict), ``joint_names`` (list), ``manipulation`` and ``observation`` (dicts
     with ``nx``, ``ny``, ``x_range``, ``y_range`` [m], ``resolution`` [m], and ``r`` [m]
     for the observation map) and ``datasets`` (HDF5 path -> dict of ``shape``, ``dtype``,
@@ -911,11 +1031,17 @@ def _header(f: h5py.File, p: Path) -> dict[str, Any]:
     cj = _attr(f, "config_json", "str", required=False)
     h["config"] = None if cj is None else _from_json("config_json", cj)
     h["build"] = None
+    stats = None
     b = f.get("/build")
     if isinstance(b, h5py.Group) and "stats_json" in b.attrs:
-        v = b.attrs["stats_json"]
-        h["build"] = _from_json("/build stats_json",
-                                v.decode("utf-8") if isinstance(v, bytes) else str(v))
+        stats = _str_or_none(b.attrs["stats_json"])
+        h["build"] = None if stats is None else _from_json("/build stats_json", stats)
+    digest = _attr(f, "attrs_sha256", "str", required=False)
+    covered = {k: h.get(k) for k in ATTRS_COVERED}
+    covered["config_json"] = cj
+    h["attrs_intact"] = (None if digest is None or stats is None
+                         or any(v is None for v in covered.values())
+                         else attrs_sha256(covered, stats) == digest)
     jn = f.get("/joint_names")
     h["joint_names"] = (None if not isinstance(jn, h5py.Dataset)
                         else [str(s) for s in jn.asstr()[()].tolist()])

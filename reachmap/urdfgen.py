@@ -57,7 +57,7 @@ class TorchSpec:
 
 
 def _fmt(v: float) -> str:
-    s = f"{v:.6f}".rstrip("0").rstrip(".")
+    s = f"{v:.12f}".rstrip("0").rstrip(".")
     return "0" if s in ("-0", "") else s
 
 

@@ -1013,7 +1013,7 @@
   </joint>
   <link name="torch">
     <visual>
-      <origin xyz="0.15 0 0" rpy="0 1.570796 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.570796326795 0" />
       <geometry>
         <cylinder radius="0.015" length="0.3" />
       </geometry>
@@ -1022,7 +1022,7 @@
       </material>
     </visual>
     <collision>
-      <origin xyz="0.15 0 0" rpy="0 1.570796 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.570796326795 0" />
       <geometry>
         <cylinder radius="0.015" length="0.3" />
       </geometry>
@@ -1067,7 +1067,7 @@
     </inertial>
   </link>
   <joint name="camera_optical_joint" type="fixed">
-    <origin xyz="0.0125 0 0" rpy="-1.570796 0 -1.570796" />
+    <origin xyz="0.0125 0 0" rpy="-1.570796326795 0 -1.570796326795" />
     <parent link="camera_link" />
     <child link="camera_optical" />
   </joint>

@@ -24,7 +24,7 @@
     </inertial>
   </link>
   <joint name="front_left_upper_leg_joint" type="fixed">
-    <origin xyz="0.164871 0.165945 -0.089424" rpy="0 -2.162804 0" />
+    <origin xyz="0.164871031443 0.165945 -0.089424025974" rpy="0 -2.16280410286 0" />
     <parent link="body" />
     <child link="front_left_upper_leg" />
   </joint>
@@ -51,7 +51,7 @@
     </inertial>
   </link>
   <joint name="front_left_lower_leg_joint" type="fixed">
-    <origin xyz="0.164871 0.165945 -0.281924" rpy="0 2.230188 0" />
+    <origin xyz="0.164871031443 0.165945 -0.281924025974" rpy="0 2.230187543125 0" />
     <parent link="body" />
     <child link="front_left_lower_leg" />
   </joint>
@@ -78,7 +78,7 @@
     </inertial>
   </link>
   <joint name="front_right_upper_leg_joint" type="fixed">
-    <origin xyz="0.164871 -0.165945 -0.089424" rpy="0 -2.162804 0" />
+    <origin xyz="0.164871031443 -0.165945 -0.089424025974" rpy="0 -2.16280410286 0" />
     <parent link="body" />
     <child link="front_right_upper_leg" />
   </joint>
@@ -105,7 +105,7 @@
     </inertial>
   </link>
   <joint name="front_right_lower_leg_joint" type="fixed">
-    <origin xyz="0.164871 -0.165945 -0.281924" rpy="0 2.230188 0" />
+    <origin xyz="0.164871031443 -0.165945 -0.281924025974" rpy="0 2.230187543125 0" />
     <parent link="body" />
     <child link="front_right_lower_leg" />
   </joint>
@@ -132,7 +132,7 @@
     </inertial>
   </link>
   <joint name="rear_left_upper_leg_joint" type="fixed">
-    <origin xyz="-0.430829 0.165945 -0.089424" rpy="0 -2.162804 0" />
+    <origin xyz="-0.430828968557 0.165945 -0.089424025974" rpy="0 -2.16280410286 0" />
     <parent link="body" />
     <child link="rear_left_upper_leg" />
   </joint>
@@ -159,7 +159,7 @@
     </inertial>
   </link>
   <joint name="rear_left_lower_leg_joint" type="fixed">
-    <origin xyz="-0.430829 0.165945 -0.281924" rpy="0 2.230188 0" />
+    <origin xyz="-0.430828968557 0.165945 -0.281924025974" rpy="0 2.230187543125 0" />
     <parent link="body" />
     <child link="rear_left_lower_leg" />
   </joint>
@@ -186,7 +186,7 @@
     </inertial>
   </link>
   <joint name="rear_right_upper_leg_joint" type="fixed">
-    <origin xyz="-0.430829 -0.165945 -0.089424" rpy="0 -2.162804 0" />
+    <origin xyz="-0.430828968557 -0.165945 -0.089424025974" rpy="0 -2.16280410286 0" />
     <parent link="body" />
     <child link="rear_right_upper_leg" />
   </joint>
@@ -213,7 +213,7 @@
     </inertial>
   </link>
   <joint name="rear_right_lower_leg_joint" type="fixed">
-    <origin xyz="-0.430829 -0.165945 -0.281924" rpy="0 2.230188 0" />
+    <origin xyz="-0.430828968557 -0.165945 -0.281924025974" rpy="0 2.230187543125 0" />
     <parent link="body" />
     <child link="rear_right_lower_leg" />
   </joint>
@@ -445,7 +445,7 @@
   </joint>
   <link name="torch">
     <visual>
-      <origin xyz="0.15 0 0" rpy="0 1.570796 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.570796326795 0" />
       <geometry>
         <cylinder radius="0.015" length="0.3" />
       </geometry>
@@ -454,7 +454,7 @@
       </material>
     </visual>
     <collision>
-      <origin xyz="0.15 0 0" rpy="0 1.570796 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.570796326795 0" />
       <geometry>
         <cylinder radius="0.015" length="0.3" />
       </geometry>
@@ -499,7 +499,7 @@
     </inertial>
   </link>
   <joint name="camera_optical_joint" type="fixed">
-    <origin xyz="0.0125 0 0" rpy="-1.570796 0 -1.570796" />
+    <origin xyz="0.0125 0 0" rpy="-1.570796326795 0 -1.570796326795" />
     <parent link="camera_link" />
     <child link="camera_optical" />
   </joint>

@@ -21,6 +21,8 @@ from numba import njit, prange
 from ._geometry import _member_pose
 from .energy import _cost, _dist
 
+FORCE_SERIAL = False  # set in worker processes: never launch parallel (OpenMP) kernels
+
 
 @njit(cache=True, inline="always")
 def _rot(a1: float, a2: float) -> float:
@@ -121,65 +123,248 @@ def _d_lb(sx: float, sy: float, ex: float, ey: float, tx: float, ty: float, rmin
 
 
 @njit(cache=True, inline="always")
+def _circle_f(ax: float, ay: float, bx: float, by: float, tx: float, ty: float, rad: float,
+              phi: float) -> float:
+    x = tx + rad * math.cos(phi)
+    y = ty + rad * math.sin(phi)
+    return math.sqrt((ax - x) ** 2 + (ay - y) ** 2) + math.sqrt((bx - x) ** 2 + (by - y) ** 2)
+
+
+@njit(cache=True, inline="always")
 def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
-                    rad: float) -> float:
-    """min over X on the circle |X - T| = rad of |A - X| + |X - B| (32 samples + golden)."""
+                    rad: float) -> tuple[float, float]:
+    """(min, argmin angle) over X on the circle |X - T| = rad of |A - X| + |X - B|.
+
+    When A and B are outside the circle the minimiser lies on the shorter arc between their
+    directions (9 samples there), otherwise 32 samples around the circle; then golden-section
+    steps in the bracket of the best sample.
+    """
     best = np.inf
     bphi = 0.0
-    n = 32
-    for k in range(n):
-        phi = 2.0 * math.pi * k / n
-        x = tx + rad * math.cos(phi)
-        y = ty + rad * math.sin(phi)
-        v = math.sqrt((ax - x) ** 2 + (ay - y) ** 2) + math.sqrt((bx - x) ** 2 + (by - y) ** 2)
-        if v < best:
-            best = v
-            bphi = phi
-    lo = bphi - 2.0 * math.pi / n
-    hi = bphi + 2.0 * math.pi / n
+    pa = math.atan2(ay - ty, ax - tx)
+    pb_ = math.atan2(by - ty, bx - tx)
+    da = math.sqrt((ax - tx) ** 2 + (ay - ty) ** 2)
+    db = math.sqrt((bx - tx) ** 2 + (by - ty) ** 2)
+    if da > rad and db > rad:
+        # both outside: the optimum lies on the shorter arc between their directions
+        span = (pb_ - pa + math.pi) % (2.0 * math.pi) - math.pi
+        n = 9
+        for k in range(n):
+            phi = pa + span * k / (n - 1)
+            v = _circle_f(ax, ay, bx, by, tx, ty, rad, phi)
+            if v < best:
+                best = v
+                bphi = phi
+        w = abs(span) / (n - 1)
+    else:
+        n = 32
+        for k in range(n):
+            phi = 2.0 * math.pi * k / n
+            v = _circle_f(ax, ay, bx, by, tx, ty, rad, phi)
+            if v < best:
+                best = v
+                bphi = phi
+        w = 2.0 * math.pi / n
+    lo = bphi - w
+    hi = bphi + w
     g = 0.6180339887498949
     c = hi - g * (hi - lo)
     d = lo + g * (hi - lo)
-
-    def f(phi: float) -> float:
-        x = tx + rad * math.cos(phi)
-        y = ty + rad * math.sin(phi)
-        return math.sqrt((ax - x) ** 2 + (ay - y) ** 2) + math.sqrt((bx - x) ** 2 + (by - y) ** 2)
-
-    fc = f(c)
-    fd = f(d)
-    for _ in range(40):
+    fc = _circle_f(ax, ay, bx, by, tx, ty, rad, c)
+    fd = _circle_f(ax, ay, bx, by, tx, ty, rad, d)
+    for _ in range(32):
         if fc < fd:
             hi = d
             d = c
             fd = fc
             c = hi - g * (hi - lo)
-            fc = f(c)
+            fc = _circle_f(ax, ay, bx, by, tx, ty, rad, c)
         else:
             lo = c
             c = d
             fc = fd
             d = lo + g * (hi - lo)
-            fd = f(d)
-    return min(best, fc, fd)
+            fd = _circle_f(ax, ay, bx, by, tx, ty, rad, d)
+    if fc < best or fd < best:
+        if fc < fd:
+            return fc, c
+        return fd, d
+    return best, bphi
+
+
+@njit(cache=True, inline="always")
+def _annulus_point(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
+                   rmin: float, rmax: float, power: int) -> tuple[float, float, float]:
+    """Optimal X in the annulus rmin <= |X - T| <= rmax for the translation part of
+    d(A, X) + d(X, B): returns (value, x, y). Euclidean: ties on the segment A-B go to its
+    first point in the annulus; squared: the annulus point nearest the midpoint."""
+    dx = bx - ax
+    dy = by - ay
+    if power == 2:
+        mx = 0.5 * (ax + bx)
+        my = 0.5 * (ay + by)
+        r = math.sqrt((mx - tx) ** 2 + (my - ty) ** 2)
+        if r < rmin:
+            rr = rmin
+        elif r > rmax:
+            rr = rmax
+        else:
+            rr = r
+        if r < 1e-12:
+            x = tx + rr
+            y = ty
+        else:
+            x = tx + (mx - tx) * rr / r
+            y = ty + (my - ty) * rr / r
+        return (ax - x) ** 2 + (ay - y) ** 2 + (bx - x) ** 2 + (by - y) ** 2, x, y
+    L2 = dx * dx + dy * dy
+    t0, t1 = _seg_range(ax, ay, bx, by, tx, ty, rmax)
+    if t0 <= t1:
+        # first t in [t0, t1] with |X(t) - T| >= rmin
+        x = ax + t0 * dx
+        y = ay + t0 * dy
+        if (x - tx) ** 2 + (y - ty) ** 2 >= rmin * rmin:
+            return math.sqrt(L2), x, y
+        fx = ax - tx
+        fy = ay - ty
+        b = 2.0 * (fx * dx + fy * dy)
+        c = fx * fx + fy * fy - rmin * rmin
+        disc = b * b - 4.0 * L2 * c
+        if L2 > 1e-18 and disc >= 0.0:
+            t = (-b + math.sqrt(disc)) / (2.0 * L2)
+            if t0 <= t <= t1:
+                return math.sqrt(L2), ax + t * dx, ay + t * dy
+        rad = rmin  # the whole segment lies in the hole
+    else:
+        rad = rmax
+    v, phi = _circle_two_leg(ax, ay, bx, by, tx, ty, rad)
+    return v, tx + rad * math.cos(phi), ty + rad * math.sin(phi)
 
 
 @njit(cache=True, inline="always")
 def _annulus_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
                      rmin: float, rmax: float) -> float:
     """min over X in the annulus rmin <= |X - T| <= rmax of |A - X| + |X - B| [m]."""
-    dx = bx - ax
-    dy = by - ay
-    L2 = dx * dx + dy * dy
-    t = 0.0 if L2 < 1e-18 else max(0.0, min(1.0, ((tx - ax) * dx + (ty - ay) * dy) / L2))
-    dnear = math.sqrt((ax + t * dx - tx) ** 2 + (ay + t * dy - ty) ** 2)
-    da = math.sqrt((ax - tx) ** 2 + (ay - ty) ** 2)
-    db = math.sqrt((bx - tx) ** 2 + (by - ty) ** 2)
-    if dnear <= rmax and max(da, db) >= rmin:
-        return math.sqrt(L2)
-    if dnear > rmax:
-        return _circle_two_leg(ax, ay, bx, by, tx, ty, rmax) - 1e-9
-    return _circle_two_leg(ax, ay, bx, by, tx, ty, rmin) - 1e-9
+    v, _, _ = _annulus_point(ax, ay, bx, by, tx, ty, rmin, rmax, 1)
+    return v - 1e-9
+
+
+@njit(cache=True, inline="always")
+def _find_yaw(spec: tuple, x: float, y: float, tx: float, ty: float, pref: float,
+              n: int) -> tuple[bool, float]:
+    """A body yaw (closest to ``pref`` on a grid of n steps) putting T in the region from
+    the position (x, y); (False, pref) if none."""
+    step = 2.0 * math.pi / n
+    for k in range(n):
+        off = ((k + 1) // 2) * step * (1.0 if k % 2 == 1 else -1.0)
+        a = pref + off
+        if _member_pose(spec, x, y, a, tx, ty):
+            return True, a
+    return False, pref
+
+
+@njit(cache=True, inline="always")
+def _fast_one(sx: float, sy: float, sa: float, end: np.ndarray, tx: float, ty: float,
+              forced: bool, spec: tuple, rlo: float, rhi: float, power: int, gamma: float,
+              n_yaw: int, yaw_from_start: bool, end_free: bool
+              ) -> tuple[float, float, float, float, float, bool]:
+    """One continuous-yaw two-leg problem (see :func:`fast_two_leg_batch`)."""
+    pref = sa if yaw_from_start else end[2]
+    bv = np.inf
+    bf = np.inf
+    bx = sx
+    by = sy
+    ba = sa
+    found = False
+    for w in range(2):  # the annulus optimum, and the end position itself
+        if w == 0:
+            _, x, y = _annulus_point(sx, sy, end[0], end[1], tx, ty, rlo, rhi, power)
+        elif end_free:
+            x = end[0]
+            y = end[1]
+        else:
+            continue
+        if w == 1 and _member_pose(spec, x, y, end[2], tx, ty):
+            ok, a = True, end[2]
+        else:
+            ok, a = _find_yaw(spec, x, y, tx, ty, pref, n_yaw)
+        if not ok:
+            continue
+        f = _cost(sx, sy, sa, x, y, a, power, 0.0, gamma, forced)
+        v = f + _cost(x, y, a, end[0], end[1], end[2], power, 0.0, gamma, False)
+        if v < bv:
+            bv = v
+            bf = f
+            bx = x
+            by = y
+            ba = a
+            found = True
+    return bv, bf, bx, by, ba, found
+
+
+@njit(parallel=True, cache=True)
+def _fast_par(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+              spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
+              yaw_from_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    m = starts.shape[0]
+    vals = np.empty(m)
+    firsts = np.empty(m)
+    poses = np.empty((m, 3))
+    found = np.zeros(m, dtype=np.bool_)
+    de = math.sqrt((end[0] - tx) ** 2 + (end[1] - ty) ** 2)
+    end_free = rlo <= de <= rhi
+    for k in prange(m):
+        v, f, x, y, a, ok = _fast_one(starts[k, 0], starts[k, 1], starts[k, 2], end, tx, ty,
+                                         forced, spec, rlo, rhi, power, gamma, n_yaw,
+                                         yaw_from_start, end_free)
+        vals[k] = v
+        firsts[k] = f
+        poses[k, 0] = x
+        poses[k, 1] = y
+        poses[k, 2] = a
+        found[k] = ok
+    return vals, firsts, poses, found
+
+
+@njit(cache=True)
+def _fast_ser(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+              spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
+              yaw_from_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    m = starts.shape[0]
+    vals = np.empty(m)
+    firsts = np.empty(m)
+    poses = np.empty((m, 3))
+    found = np.zeros(m, dtype=np.bool_)
+    de = math.sqrt((end[0] - tx) ** 2 + (end[1] - ty) ** 2)
+    end_free = rlo <= de <= rhi
+    for k in range(m):
+        v, f, x, y, a, ok = _fast_one(starts[k, 0], starts[k, 1], starts[k, 2], end, tx, ty,
+                                         forced, spec, rlo, rhi, power, gamma, n_yaw,
+                                         yaw_from_start, end_free)
+        vals[k] = v
+        firsts[k] = f
+        poses[k, 0] = x
+        poses[k, 1] = y
+        poses[k, 2] = a
+        found[k] = ok
+    return vals, firsts, poses, found
+
+
+def fast_two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float,
+                       forced: bool, spec: tuple, rlo: float, rhi: float, power: int,
+                       gamma: float, n_yaw: int, yaw_from_start: bool
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Two-leg problems with a continuous body yaw at the middle pose and beta = 0.
+
+    The middle position is the optimum over the annulus [rlo, rhi] around T (every radius
+    of which R_m reaches for some yaw) or the end position itself; a yaw making it a
+    member is then searched on an n_yaw grid, closest to the start's (or the end's) yaw.
+    Returns values (m,), first-leg costs (m,), poses (m, 3) and found (m,) (False: no yaw
+    found, value +inf).
+    """
+    kern = _fast_par if len(starts) >= 256 and not FORCE_SERIAL else _fast_ser
+    return kern(starts, end, tx, ty, forced, spec, rlo, rhi, power, gamma, n_yaw,
+                yaw_from_start)
 
 
 @njit(cache=True, inline="always")
@@ -292,12 +477,11 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
 
 
 @njit(parallel=True, cache=True)
-def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-                  include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
-                  yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
-                  power: int, beta: float, gamma: float, tol: float, exact_ties: bool
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
+def _two_leg_par(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+           include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
+           yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
+           power: int, beta: float, gamma: float, tol: float, exact_ties: bool
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     m = starts.shape[0]
     vals = np.empty(m)
     firsts = np.empty(m)
@@ -313,6 +497,40 @@ def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, for
         poses[k, 1] = y
         poses[k, 2] = a
     return vals, firsts, poses
+
+
+@njit(cache=True)
+def _two_leg_ser(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                 include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
+           yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
+           power: int, beta: float, gamma: float, tol: float, exact_ties: bool
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    m = starts.shape[0]
+    vals = np.empty(m)
+    firsts = np.empty(m)
+    poses = np.empty((m, 3))
+    for k in range(m):
+        v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
+                                      end[1], end[2], tx, ty, forced, include_start, spec,
+                                      pb, enc, yaws, add_start_yaw, hs, rmin, rmax, power,
+                                      beta, gamma, tol, exact_ties)
+        vals[k] = v
+        firsts[k] = f
+        poses[k, 0] = x
+        poses[k, 1] = y
+        poses[k, 2] = a
+    return vals, firsts, poses
+
+
+def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                  include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
+                  yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
+                  power: int, beta: float, gamma: float, tol: float, exact_ties: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
+    kern = _two_leg_par if len(starts) >= 8 and not FORCE_SERIAL else _two_leg_ser
+    return kern(starts, end, tx, ty, forced, include_start, spec, pb, enc, yaws,
+                add_start_yaw, hs, rmin, rmax, power, beta, gamma, tol, exact_ties)
 
 
 @njit(cache=True)
@@ -345,7 +563,7 @@ def two_leg_all(start: np.ndarray, end: np.ndarray, tx: float, ty: float, forced
 
 
 @njit(parallel=True, cache=True)
-def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
+def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
                  x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
                  gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
                  fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -418,6 +636,81 @@ def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float
 
 
 @njit(cache=True)
+def _lower_bounds_ser(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
+                 x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
+                 gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
+                 fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Serial twin of :func:`_lower_bounds_par`."""
+    n = pts.shape[0]
+    k = yaws.shape[0]
+    lb = np.empty((n, k))
+    c0 = np.empty((n, k))
+    cu = np.empty((n, k))
+    end_move = 0.0 if end_free else 1.0
+    dlm = _dl(xm[0], xm[1], tx, ty, rmin, rmax)
+    cy = np.cos(yaws)
+    sy = np.sin(yaws)
+    r0 = np.empty(k)
+    rm = np.empty(k)
+    for j in range(k):
+        r0[j] = beta * _rot(x0[2], yaws[j])
+        rm[j] = beta * _rot(yaws[j], xm[2])
+    for i in range(n):
+        px = pts[i, 0]
+        py = pts[i, 1]
+        for j in range(k):
+            c = cy[j]
+            s = sy[j]
+            x = tx - (c * px - s * py)
+            y = ty - (s * px + c * py)
+            if fr > 0.0 and (x - fx) ** 2 + (y - fy) ** 2 > fr * fr:
+                lb[i, j] = np.inf
+                c0[i, j] = np.inf
+                cu[i, j] = np.inf
+                continue
+            e0 = (x - x0[0]) ** 2 + (y - x0[1]) ** 2
+            eu = (x - xm[0]) ** 2 + (y - xm[1]) ** 2
+            t0 = math.sqrt(e0)
+            dd = math.sqrt(eu)
+            if power == 2:
+                t0 = e0
+                tu = eu
+            else:
+                tu = dd
+            d0 = t0 + r0[j]
+            du = tu + rm[j]
+            v0 = (1.0 if d0 > 0.0 else 0.0) + gamma * d0
+            vu = (1.0 if du > 0.0 else 0.0) + gamma * du
+            dl1 = _dl(x, y, tx, ty, rmin, rmax)
+            if power == 1:
+                dlb = max(dd, dl1 + dlm)
+            else:
+                dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
+                dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
+            vl = 1.0 + end_move + gamma * (dlb + rm[j])
+            c0[i, j] = v0
+            cu[i, j] = vu
+            if use_p:
+                p = pvals[i]
+                lb[i, j] = v0 + p * vu + (1.0 - p) * vl
+            else:
+                lb[i, j] = v0 + vl
+    return lb, c0, cu
+
+
+def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
+                 x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
+                 gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
+                 fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lower bounds of the objective for every (point, yaw) k1 candidate; see
+    :func:`_lower_bounds_par`. Returns lb, c0, cu of shape (n, k)."""
+    big = len(pts) * len(yaws) >= 65536 and not FORCE_SERIAL
+    kern = _lower_bounds_par if big else _lower_bounds_ser
+    return kern(pts, pvals, yaws, tx, ty, x0, xm, use_p, power, beta, gamma, rmin, rmax,
+                end_free, fx, fy, fr)
+
+
+@njit(cache=True)
 def pair_cost(a: np.ndarray, b: np.ndarray, power: int, beta: float, gamma: float,
               forced: bool) -> float:
     """c(a, b) for two poses (3,)."""
@@ -430,7 +723,50 @@ def pair_dist(a: np.ndarray, b: np.ndarray, power: int, beta: float) -> float:
     return _dist(a[0], a[1], a[2], b[0], b[1], b[2], power, beta)
 
 
+@njit(cache=True, inline="always")
+def _tlb_one(f: int, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, c0: np.ndarray,
+             cu: np.ndarray, tx: float, ty: float, xm: np.ndarray, use_p: bool, beta: float,
+             gamma: float, rmin: float, rmax: float, end_move: float) -> float:
+    k = yaws.shape[0]
+    i = f // k
+    j = f - i * k
+    a = yaws[j]
+    c = math.cos(a)
+    s = math.sin(a)
+    x = tx - (c * pts[i, 0] - s * pts[i, 1])
+    y = ty - (s * pts[i, 0] + c * pts[i, 1])
+    d = _annulus_two_leg(x, y, xm[0], xm[1], tx, ty, rmin, rmax)
+    vl = 1.0 + end_move + gamma * (d + beta * _rot(a, xm[2]))
+    if use_p:
+        p = pvals[i]
+        return c0[f] + p * cu[f] + (1.0 - p) * vl
+    return c0[f] + vl
+
+
 @njit(parallel=True, cache=True)
+def _tlb_par(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
+             c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
+             use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
+             end_move: float) -> np.ndarray:
+    out = np.empty(idx.shape[0])
+    for q in prange(idx.shape[0]):
+        out[q] = _tlb_one(idx[q], pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma,
+                          rmin, rmax, end_move)
+    return out
+
+
+@njit(cache=True)
+def _tlb_ser(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
+             c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
+             use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
+             end_move: float) -> np.ndarray:
+    out = np.empty(idx.shape[0])
+    for q in range(idx.shape[0]):
+        out[q] = _tlb_one(idx[q], pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma,
+                          rmin, rmax, end_move)
+    return out
+
+
 def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
                        yaws: np.ndarray, c0: np.ndarray, cu: np.ndarray, tx: float,
                        ty: float, xm: np.ndarray, use_p: bool, beta: float, gamma: float,
@@ -439,23 +775,6 @@ def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
 
     ``idx`` are flat (point, yaw) indices into the arrays of :func:`lower_bounds`.
     """
-    k = yaws.shape[0]
-    out = np.empty(idx.shape[0])
-    end_move = 0.0 if end_free else 1.0
-    for q in prange(idx.shape[0]):
-        f = idx[q]
-        i = f // k
-        j = f - i * k
-        a = yaws[j]
-        c = math.cos(a)
-        s = math.sin(a)
-        x = tx - (c * pts[i, 0] - s * pts[i, 1])
-        y = ty - (s * pts[i, 0] + c * pts[i, 1])
-        d = _annulus_two_leg(x, y, xm[0], xm[1], tx, ty, rmin, rmax)
-        vl = 1.0 + end_move + gamma * (d + beta * _rot(a, xm[2]))
-        if use_p:
-            p = pvals[i]
-            out[q] = c0[f] + p * cu[f] + (1.0 - p) * vl
-        else:
-            out[q] = c0[f] + vl
-    return out
+    kern = _tlb_par if len(idx) >= 1024 and not FORCE_SERIAL else _tlb_ser
+    return kern(idx, pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma, rmin, rmax,
+                0.0 if end_free else 1.0)

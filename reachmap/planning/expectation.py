@@ -44,6 +44,7 @@ from ..errors import ConfigError, InputError
 TRUNCATIONS = ("troi", "none")
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))  # [rad]
 _TAIL = 1e-9  # mass ignored beyond the cut radius of an untruncated Gaussian [-]
+FORCE_SERIAL = False  # set in worker processes: never launch parallel (OpenMP) kernels
 QUADRATURE_ERROR_BOUND = 0.003  # measured max |p_quad - p_exact| at 4096 nodes [-]
 
 
@@ -170,6 +171,43 @@ def _p_kernel(spec: tuple, poses: np.ndarray, tx: float, ty: float,
     return out
 
 
+@njit(cache=True)
+def _p_kernel_serial(spec: tuple, poses: np.ndarray, tx: float, ty: float,
+              nodes: np.ndarray) -> np.ndarray:
+    """Serial twin of :func:`_p_kernel` (small batches): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k)."""
+    n = poses.shape[0]
+    m = nodes.shape[0]
+    out = np.empty(n)
+    kind, x0, y0, inv_h, f, ri2, ro2 = spec
+    for k in range(n):
+        c = math.cos(poses[k, 2])
+        s = math.sin(poses[k, 2])
+        dx = tx - poses[k, 0]
+        dy = ty - poses[k, 1]
+        bx0 = c * dx + s * dy
+        by0 = -s * dx + c * dy
+        cnt = 0
+        for q in range(m):
+            ux = nodes[q, 0]
+            uy = nodes[q, 1]
+            bx = bx0 + c * ux + s * uy
+            by = by0 - s * ux + c * uy
+            if kind == 0:
+                ti = (bx - x0) * inv_h + 0.5
+                tj = (by - y0) * inv_h + 0.5
+                if ti >= 0.0 and tj >= 0.0:
+                    i = int(ti)
+                    j = int(tj)
+                    if i < f.shape[0] and j < f.shape[1] and f[i, j] != 0:
+                        cnt += 1
+            else:
+                d2 = bx * bx + by * by
+                if ri2 <= d2 <= ro2:
+                    cnt += 1
+        out[k] = cnt / m
+    return out
+
+
 def check_poses(body_poses: np.ndarray, what: str = "body pose") -> np.ndarray:
     """Validate body poses: finite, shape (3,) or (n, 3); returns float64 (n, 3) C-order."""
     p = np.asarray(body_poses, dtype=np.float64)
@@ -209,7 +247,8 @@ def probability_reference(spec: tuple, body_poses: np.ndarray, troi: np.ndarray,
     p = check_poses(body_poses)
     tx, ty, r = check_troi(troi)
     u = model.nodes(r) if nodes is None else np.ascontiguousarray(nodes, dtype=np.float64)
-    return _p_kernel(spec, p, tx, ty, u)
+    kern = _p_kernel if len(p) >= 16 and not FORCE_SERIAL else _p_kernel_serial
+    return kern(spec, p, tx, ty, u)
 
 
 # ----------------------------------------------------------------------------- rings

@@ -53,6 +53,8 @@ class SearchConfig:
     Attributes:
         yaw_step_deg: Body yaw grid of the first pass (maps) [deg].
         fine_yaw_step_deg: Yaw step of the refinement pass (maps) [deg].
+        coarse_stride: The first pass keeps one k1 target position per square of
+            ``coarse_stride`` resolutions; the refinement pass uses all of them [-].
         refine_radius: Radius of the refinement neighbourhood around the best k1 [m].
         segment_step: Spacing of the straight-segment samples, in region resolutions [-].
         tie_tol: Objective values closer than this are ties [energy units].
@@ -64,6 +66,7 @@ class SearchConfig:
 
     yaw_step_deg: float = 10.0
     fine_yaw_step_deg: float = 1.0
+    coarse_stride: int = 3
     refine_radius: float = 0.10
     segment_step: float = 0.5
     tie_tol: float = 1e-3
@@ -82,7 +85,7 @@ class SearchConfig:
             raise ConfigError("search: yaw steps must be in (0, 180] deg")
         if self.segment_step <= 0:
             raise ConfigError("search: segment_step must be > 0")
-        for k in ("chunk", "max_verify"):
+        for k in ("chunk", "max_verify", "coarse_stride"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"search: {k} must be an integer >= 1, got {v!r}")
@@ -164,9 +167,29 @@ class Execution:
     n_rejected: int  # candidates the verifier rejected before this one
 
 
+_YAW_SEARCH_STEPS = 1440  # yaw search grid of the fast path (0.25 deg) [-]
+
+
 def _yaw_grid(step_deg: float) -> np.ndarray:
     n = max(1, int(round(360.0 / step_deg)))
     return np.arange(n) * (2 * math.pi / n) - math.pi
+
+
+_SUBSETS: dict[tuple[int, int, float], np.ndarray] = {}
+
+
+def _coarse_subset(pts: np.ndarray, cell: float) -> np.ndarray:
+    """Indices of one point per square of side ``cell`` [m] (the first one), cached."""
+    key = (id(pts), len(pts), float(cell))
+    hit = _SUBSETS.get(key)
+    if hit is None:
+        b = np.floor(pts / cell).astype(np.int64)
+        _, hit = np.unique(b[:, 0] * 1_000_003 + b[:, 1], return_index=True)
+        hit = np.sort(hit)
+        if len(_SUBSETS) > 256:
+            _SUBSETS.clear()
+        _SUBSETS[key] = hit
+    return hit
 
 
 def _wrap(a: float) -> float:
@@ -214,6 +237,50 @@ class _Planner:
 
     def _hs(self) -> float:
         return self.search.segment_step * self.regions.resolution
+
+    @property
+    def _fast(self) -> bool:
+        """beta = 0: the middle pose's yaw is continuous and free of cost (fast path)."""
+        return self.cost.beta == 0.0
+
+    def _ranges(self) -> tuple[float, float]:
+        """Radial range of R_m around its target used for bounds (annulus of the fast path)."""
+        return self.regions.rm_annulus() if self._fast else self.regions.rm_radial_range()
+
+    def _two_leg(self, starts: np.ndarray, end: np.ndarray, target: np.ndarray, forced: bool,
+                 include_start: bool, exact_ties: bool, yaw_from_start: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best middle pose in R_m(target) for each start (m, 3): values, first legs, poses.
+
+        With beta = 0 the middle pose is the optimum over R_m's annulus with a continuous yaw
+        (closed form plus a yaw search); where no yaw makes it a member, and with beta > 0,
+        the discrete search of ``_search`` (boundary and segment candidates on the yaw grid).
+        """
+        reg = self.regions
+        power, beta, gamma = self._cp
+        starts = np.ascontiguousarray(starts, dtype=np.float64)
+        tx, ty = float(target[0]), float(target[1])
+        y1, y3, add = self._yaw_sets(float(starts[0, 2]), float(end[2]))
+        if self._fast:
+            rlo, rhi = reg.rm_annulus()
+            vals, firsts, poses, found = ks.fast_two_leg_batch(
+                starts, end, tx, ty, forced, reg.rm_spec(), rlo, rhi, power, gamma,
+                _YAW_SEARCH_STEPS, yaw_from_start)
+            if found.all():
+                return vals, firsts, poses
+            miss = np.nonzero(~found)[0]
+        else:
+            vals = np.empty(len(starts))
+            firsts = np.empty(len(starts))
+            poses = np.empty((len(starts), 3))
+            miss = np.arange(len(starts))
+        rmin, rmax = reg.rm_radial_range()
+        v, f, p = ks.two_leg_batch(np.ascontiguousarray(starts[miss]), end, tx, ty, forced,
+                                   include_start, reg.rm_spec(), reg.rm_boundary(),
+                                   reg.rm_enclosing(), y3, add, self._hs(), rmin, rmax, power,
+                                   beta, gamma, self.search.tie_tol, exact_ties)
+        vals[miss], firsts[miss], poses[miss] = v, f, p
+        return vals, firsts, poses
 
     def _yaw_sets(self, a_first: float, a_end: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """(k1 yaws, x3 yaws, add the start yaw to the x3 yaws)."""
@@ -332,11 +399,9 @@ class _Planner:
                                  plan.c0 + cu, ok, 0)
         rejected = 0 if verify is None or not bool(in_rm(self.regions, x1, m)[0]) else 1
         y1, y3, add = self._yaw_sets(float(x1[2]), float(xm[2]))
-        args = (float(m[0]), float(m[1]), True, False, self.regions.rm_spec(),
-                self.regions.rm_boundary(), y3, add, self._hs())
-        rmin, rmax = self.regions.rm_radial_range()
-        vals, _, poses = ks.two_leg_batch(x1[None, :], xm, *args, rmin, rmax, power, beta,
-                                          gamma, self.search.tie_tol, True)
+        reg = self.regions
+        rmin, rmax = reg.rm_radial_range()
+        vals, _, poses = self._two_leg(x1[None, :], xm, m, True, False, True)
         if not np.isfinite(vals[0]):
             raise InfeasibleProblem("R_m", "R_m(MPOI) has no candidate body pose")
         if verify is None:
@@ -349,7 +414,9 @@ class _Planner:
                              plan.c0 + v, True, rejected)
         # the best candidate was rejected: try the others in increasing c_l
         rejected += 1
-        poses, vals, firsts = ks.two_leg_all(x1, xm, *args, rmax, power, beta, gamma)
+        poses, vals, firsts = ks.two_leg_all(x1, xm, float(m[0]), float(m[1]), True, False,
+                                             reg.rm_spec(), reg.rm_boundary(), y3, add,
+                                             self._hs(), rmax, power, beta, gamma)
         order = self._tie_order(vals, firsts)[1: self.search.max_verify]
         for k in order:
             if bool(verify(poses[k], m)):
@@ -406,15 +473,8 @@ class DeterministicPlanner(_Planner):
     algorithm = "a"
 
     def _plan(self, x0: np.ndarray, t: np.ndarray, xm: np.ndarray) -> Plan:
-        power, beta, gamma = self._cp
-        pb = self.regions.rm_boundary()
-        _, y3, add = self._yaw_sets(float(x0[2]), float(xm[2]))
-        if not self.regions.yaw_free:
-            y3 = np.unique(np.concatenate([y3, [_wrap(float(x0[2]))]]))
-        vals, firsts, poses = ks.two_leg_batch(
-            x0[None, :], xm, float(t[0]), float(t[1]), False, True, self.regions.rm_spec(), pb,
-            self.regions.rm_enclosing(), y3, add, self._hs(), *self.regions.rm_radial_range(), power, beta, gamma,
-            self.search.tie_tol, True)
+        self.regions.rm_boundary()  # raises InfeasibleProblem when R_m is empty
+        vals, firsts, poses = self._two_leg(x0[None, :], xm, t[:2], False, True, True)
         if not np.isfinite(vals[0]):
             raise InfeasibleProblem("R_m", "R_m(X_w) has no candidate body pose")
         k1 = poses[0]
@@ -434,30 +494,51 @@ class _TwoStagePlanner(_Planner):
         power, beta, gamma = self._cp
         r = float(t[2])
         pts, _ = reg.ro_points(r)
-        pb = reg.rm_boundary()
-        rmin, rmax = reg.rm_radial_range()
+        reg.rm_boundary()  # raises InfeasibleProblem when R_m is empty
+        rmin, rmax = self._ranges()
         dm = math.hypot(xm[0] - t[0], xm[1] - t[1])
         end_free = rmin - 1e-9 <= dm <= rmax + 1e-9
         y1, y3, add = self._yaw_sets(float(x0[2]), float(xm[2]))
         pv = self._pvals(pts, r) if self.use_p else np.zeros(len(pts))
         ctx = (pts, pv, t, x0, xm, y3, add, rmin, rmax, end_free)
-        best = self._bnb(ctx, y1, None, math.inf)
-        if not reg.yaw_free:  # refine yaw and position around the best candidate
+        sub = _coarse_subset(pts, self.search.coarse_stride * reg.resolution)
+        ctx_c = (np.ascontiguousarray(pts[sub]), np.ascontiguousarray(pv[sub]), *ctx[2:])
+        best = self._bnb(ctx_c, y1, None, math.inf)
+        if best is None:
+            raise InfeasibleProblem("R_o", "no candidate body pose in R_o(TROI)")
+        if self.search.coarse_stride > 1 or not reg.yaw_free:
+            # refine position (all target positions) and yaw around the best candidate
             a = best["k1"][2]
-            st = math.radians(self.search.yaw_step_deg)
-            nf = int(math.ceil(st / math.radians(self.search.fine_yaw_step_deg)))
-            yf = np.array([_wrap(a + st * k / nf) for k in range(-nf, nf + 1)])
-            ref = self._bnb(ctx, yf, best["k1"][:2], best["E"])
+            if reg.yaw_free:
+                yf = y1
+            else:
+                st = math.radians(self.search.yaw_step_deg)
+                nf = int(math.ceil(st / math.radians(self.search.fine_yaw_step_deg)))
+                yf = np.array([_wrap(a + st * k / nf) for k in range(-nf, nf + 1)])
+            # target positions in B that can come within refine_radius of the best k1
+            # for some refinement yaw: a radial band and an angular sector
+            rel = t[:2] - best["k1"][:2]
+            rho = float(np.hypot(*rel))
+            fr = self.search.refine_radius
+            prad = np.hypot(pts[:, 0], pts[:, 1])
+            keep = np.abs(prad - rho) <= fr + 1e-9
+            if rho > fr:
+                c, s = math.cos(a), math.sin(a)
+                ang0 = math.atan2(-s * rel[0] + c * rel[1], c * rel[0] + s * rel[1])
+                span = float(np.max(np.abs(np.angle(np.exp(1j * (yf - a)))))) \
+                    + math.asin(min(1.0, fr / rho)) + 1e-6
+                dang = np.abs(np.angle(np.exp(1j * (np.arctan2(pts[:, 1], pts[:, 0]) - ang0))))
+                keep &= dang <= span
+            idx = np.nonzero(keep)[0]
+            ctx_f = (np.ascontiguousarray(pts[idx]), np.ascontiguousarray(pv[idx]), *ctx[2:])
+            ref = self._bnb(ctx_f, yf, best["k1"][:2], best["E"]) if len(idx) else None
             if ref is not None and ref["E"] < best["E"]:
                 ref["n_exact"] += best["n_exact"]
                 best = ref
         # the start pose itself, when it already sees the TROI
         if bool(in_ro(reg, x0, t)[0]):
             p0 = float(self.probability_fast(x0, t)[0]) if self.use_p else 0.0
-            g, f, x3 = ks.two_leg_batch(x0[None, :], xm, float(t[0]), float(t[1]), True, False,
-                                        reg.rm_spec(), pb, reg.rm_enclosing(), y3, add, self._hs(),
-                                        rmin, rmax,
-                                        power, beta, gamma, self.search.tie_tol, False)
+            g, f, x3 = self._two_leg(x0[None, :], xm, t[:2], True, False, False)
             cu0 = float(ks.pair_cost(x0, xm, power, beta, gamma, False))
             e0 = p0 * cu0 + (1 - p0) * g[0] if self.use_p else g[0]
             if e0 <= best["E"] + self.search.tie_tol:
@@ -480,10 +561,7 @@ class _TwoStagePlanner(_Planner):
         c, s = np.cos(a), np.sin(a)
         xs = np.column_stack([t[0] - (c * pts[i, 0] - s * pts[i, 1]),
                               t[1] - (s * pts[i, 0] + c * pts[i, 1]), a])
-        g, _, x3 = ks.two_leg_batch(np.ascontiguousarray(xs), xm, float(t[0]), float(t[1]),
-                                    True, False, self.regions.rm_spec(),
-                                    self.regions.rm_boundary(), self.regions.rm_enclosing(),
-                                    y3, add, self._hs(), rmin, rmax, power, beta, gamma, self.search.tie_tol, False)
+        g, _, x3 = self._two_leg(xs, xm, t[:2], True, False, False)
         if self.use_p:
             p = pv[i]
             e = c0[take] + p * cu[take] + (1.0 - p) * g
@@ -543,12 +621,15 @@ class _TwoStagePlanner(_Planner):
 
         while True:
             cand = np.nonzero((lb < best_e - gap) & ~done)[0]
-            if len(cand) and not tight[cand].all():
-                tighten(cand)
-                cand = cand[lb[cand] < best_e - 1e-12]
             if len(cand) == 0:
                 break
-            take = cand[np.argsort(lb[cand], kind="stable")[:step]]
+            if len(cand) > 256:
+                cand = cand[np.argpartition(lb[cand], 64)[:64]]
+            head = cand[np.argsort(lb[cand], kind="stable")[:64]]
+            if not tight[head].all():  # tighten lazily, in increasing bound
+                tighten(head)
+                continue
+            take = head[:step]
             step = min(4 * step, self.search.chunk)
             evaluate(take)
             done[take] = True
@@ -560,22 +641,26 @@ class _TwoStagePlanner(_Planner):
             return None
         # phase 2: the cheapest first move among the ties
         ties = np.nonzero(lb <= e_min + tol)[0]
-        tighten(ties)
-        ties = ties[lb[ties] <= e_min + tol]
         ties = ties[np.argsort(c0[ties], kind="stable")]
         win = None
         s0, step = 0, 4
-        while s0 < len(ties):
-            chunk = ties[s0: s0 + step]
-            s0 += step
-            step = min(4 * step, self.search.chunk)
-            evaluate(chunk)
-            for k in chunk:
-                if known[int(k)][0] <= e_min + tol:
-                    win = int(k)
+        width = 16
+        while s0 < len(ties) and win is None:
+            chunk = ties[s0: s0 + width]
+            tighten(chunk)  # lazily, in increasing c0
+            chunk = chunk[lb[chunk] <= e_min + tol]
+            s0 += width
+            width = min(4 * width, 256)
+            for c_0 in range(0, len(chunk), step):
+                sub = chunk[c_0: c_0 + step]
+                step = min(4 * step, self.search.chunk)
+                evaluate(sub)
+                for k in sub:
+                    if known[int(k)][0] <= e_min + tol:
+                        win = int(k)
+                        break
+                if win is not None:
                     break
-            if win is not None:
-                break
         assert win is not None
         ny = len(yaws)
         i, j = win // ny, win % ny

@@ -67,6 +67,13 @@ class Regions(Protocol):
     def rm_radial_range(self) -> tuple[float, float]:
         """(rho_min, rho_max) [m]: every R_m position in B has rho_min <= |p_B| <= rho_max."""
 
+    def rm_enclosing(self) -> np.ndarray:
+        """(cx, cy, r_in, r_out) [m]: an annulus in B centred at (cx, cy) containing R_m."""
+
+    def rm_annulus(self) -> tuple[float, float]:
+        """(rho_lo, rho_hi) [m]: every radius in it is reached by R_m for some yaw (cell
+        centres; used by the continuous-yaw fast path)."""
+
     def p_at(self, points_b: np.ndarray, r: float, model: MPOIModel) -> np.ndarray:
         """p for TROI centres at ``points_b`` (n, 2) in B [m] (fast path); shape (n,)."""
 
@@ -163,8 +170,11 @@ class MapRegions:
             rad = np.hypot(self._rm_pts[:, 0], self._rm_pts[:, 1])
             half = self.resolution / math.sqrt(2.0)
             self._rm_range = (max(float(rad.min()) - half, 0.0), float(rad.max()) + half)
+            self._rm_ann = (float(rad.min()), float(rad.max()))
         else:
             self._rm_range = (0.0, 0.0)
+            self._rm_ann = (0.0, 0.0)
+        self._rm_enc = _enclosing(self._rm_pts, self.resolution)
         self._ro_cache: dict[int, tuple[tuple, np.ndarray, np.ndarray]] = {}
         self._p_cache: OrderedDict[tuple, ProbabilityGrid] = OrderedDict()
         self._cache_size = int(cache_size)
@@ -225,6 +235,12 @@ class MapRegions:
     def rm_radial_range(self) -> tuple[float, float]:
         return self._rm_range
 
+    def rm_enclosing(self) -> np.ndarray:
+        return self._rm_enc
+
+    def rm_annulus(self) -> tuple[float, float]:
+        return self._rm_ann
+
     # -- probability (fast path)
     def probability_grid(self, r: float, model: MPOIModel) -> ProbabilityGrid:
         """Cached convolution of R_m with the MPOI cell masses for radius r [m]."""
@@ -275,6 +291,16 @@ class MapRegions:
                 "resolution": self.resolution, "radii": [float(v) for v in o.r],
                 "lookup": "nearest cell; TROI radius evaluated at the next larger bin",
                 "collision_checked": bool(self.map.collision_checked)}
+
+
+def _enclosing(pts: np.ndarray, h: float) -> np.ndarray:
+    """Annulus (cx, cy, r_in, r_out) [m] around the bounding-box centre containing all cells."""
+    if len(pts) == 0:
+        return np.zeros(4)
+    c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    d = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1])
+    half = h / math.sqrt(2.0)
+    return np.array([c[0], c[1], max(float(d.min()) - half, 0.0), float(d.max()) + half])
 
 
 def _cell(x: np.ndarray, y: np.ndarray, pose: np.ndarray,
@@ -363,6 +389,12 @@ class RingRegions:
 
     def rm_radial_range(self) -> tuple[float, float]:
         return self.rm_in, self.rm_out
+
+    def rm_enclosing(self) -> np.ndarray:
+        return np.array([0.0, 0.0, self.rm_in, self.rm_out])
+
+    def rm_annulus(self) -> tuple[float, float]:
+        return self.rm_in + 1e-9, self.rm_out - 1e-9
 
     def p_at(self, points_b: np.ndarray, r: float, model: MPOIModel) -> np.ndarray:
         pts = np.atleast_2d(np.asarray(points_b, dtype=float))

@@ -245,11 +245,54 @@ class StudyResult:
         plt.close(fig)
 
 
+_SHARED: dict[str, Any] = {}  # the study context, inherited by forked workers
+
+
+def _worker_init() -> None:
+    from . import _search, expectation
+
+    _search.FORCE_SERIAL = True  # OpenMP is not fork-safe; workers run serial kernels
+    expectation.FORCE_SERIAL = True
+
+
+def _simulate_range(lo: int, hi: int) -> tuple[np.ndarray, ...]:
+    """Run TROIs lo..hi-1 of the shared context; arrays of shape (n_alg, n_len, hi - lo)."""
+    ctx = _SHARED
+    sc: Scenarios = ctx["scenarios"]
+    planners, algorithms, lengths, verify = (ctx["planners"], ctx["algorithms"],
+                                             ctx["lengths"], ctx["verify"])
+    shape = (len(algorithms), len(lengths), hi - lo)
+    energy = np.zeros(shape)
+    success = np.zeros(shape, dtype=bool)
+    in_place = np.zeros(shape, dtype=bool)
+    rejected = np.zeros(shape, dtype=np.int64)
+    t_plan = np.zeros(len(algorithms))
+    for i in range(lo, hi):
+        troi = np.array([sc.centers[i, 0], sc.centers[i, 1], sc.radii[i]])
+        m = sc.mpoi[i]
+        for li, length in enumerate(lengths):
+            start, end = place(sc.centers[i], length, sc.theta_s[i], sc.theta_e[i])
+            for ai, a in enumerate(algorithms):
+                tp = time.perf_counter()
+                plan = planners[a].plan(start, troi, end)
+                run = planners[a].replan(plan, m, verify=None if a == "a" else verify)
+                t_plan[ai] += time.perf_counter() - tp
+                ok = run.verified if run.verified is not None else bool(verify(run.flame_pose, m))
+                energy[ai, li, i - lo] = run.energy
+                success[ai, li, i - lo] = ok
+                in_place[ai, li, i - lo] = run.in_place
+                rejected[ai, li, i - lo] = run.n_rejected
+        if ctx.get("progress") is not None:
+            ctx["progress"](i + 1, sc.radii.shape[0])
+    return energy, success, in_place, rejected, t_plan
+
+
 def run_study(regions: Regions, cfg: StudyConfig | None = None,
               cost: CostModel | None = None, mpoi: MPOIModel | None = None,
               search: SearchConfig | None = None, verify: Verifier | None = None,
               verifier_label: str | None = None, algorithms: tuple[str, ...] = ("a", "b", "c"),
-              progress: Callable[[int, int], None] | None = None) -> StudyResult:
+              progress: Callable[[int, int], None] | None = None,
+              workers: int = 1) -> StudyResult:
     """Run the study.
 
     Args:
@@ -263,7 +306,8 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
             :func:`default_verifier`.
         verifier_label: Name recorded in the parameters.
         algorithms: Subset of ("a", "b", "c").
-        progress: Called with (done, total) after each TROI.
+        progress: Called with (done, total) after each TROI (single process only).
+        workers: Worker processes (fork); the numbers do not depend on it.
     """
     cfg = cfg or StudyConfig()
     cost = cost or CostModel()
@@ -276,30 +320,28 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
     sc = make_scenarios(cfg, mpoi)
     planners = {a: make_planner(a, regions, cost=cost, mpoi=mpoi, search=search)
                 for a in algorithms}
-    na, nl, n = len(algorithms), len(cfg.path_lengths), cfg.n
-    energy = np.zeros((na, nl, n))
-    success = np.zeros((na, nl, n), dtype=bool)
-    in_place = np.zeros((na, nl, n), dtype=bool)
-    rejected = np.zeros((na, nl, n), dtype=np.int64)
-    t_plan = {a: 0.0 for a in algorithms}
+    _SHARED.clear()
+    _SHARED.update(scenarios=sc, planners=planners, algorithms=tuple(algorithms),
+                   lengths=tuple(cfg.path_lengths), verify=verify,
+                   progress=progress if workers == 1 else None)
     t0 = time.perf_counter()
-    for i in range(n):
-        troi = np.array([sc.centers[i, 0], sc.centers[i, 1], sc.radii[i]])
-        m = sc.mpoi[i]
-        for li, length in enumerate(cfg.path_lengths):
-            start, end = place(sc.centers[i], length, sc.theta_s[i], sc.theta_e[i])
-            for ai, a in enumerate(algorithms):
-                tp = time.perf_counter()
-                plan = planners[a].plan(start, troi, end)
-                run = planners[a].replan(plan, m, verify=None if a == "a" else verify)
-                t_plan[a] += time.perf_counter() - tp
-                ok = run.verified if run.verified is not None else bool(verify(run.flame_pose, m))
-                energy[ai, li, i] = run.energy
-                success[ai, li, i] = ok
-                in_place[ai, li, i] = run.in_place
-                rejected[ai, li, i] = run.n_rejected
-        if progress is not None:
-            progress(i + 1, n)
+    n = cfg.n
+    if workers <= 1 or n < 2 * workers:
+        parts = [_simulate_range(0, n)]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        cuts = np.linspace(0, n, 4 * workers + 1).astype(int)
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"),
+                                 initializer=_worker_init) as ex:
+            futs = [ex.submit(_simulate_range, int(a), int(b))
+                    for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
+            parts = [f.result() for f in futs]
+    _SHARED.clear()
+    energy, success, in_place, rejected = (np.concatenate([p[k] for p in parts], axis=2)
+                                           for k in range(4))
+    t_plan = np.sum([p[4] for p in parts], axis=0)
     seconds = time.perf_counter() - t0
     params = {
         **asdict(cfg),
@@ -315,4 +357,5 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
         "energy_averaged_over": "all N instances of each path length (failures included)",
     }
     return StudyResult(params, tuple(cfg.path_lengths), tuple(algorithms), energy, success,
-                       in_place, rejected, seconds, {a: v for a, v in t_plan.items()})
+                       in_place, rejected, seconds,
+                       {a: float(v) for a, v in zip(algorithms, t_plan, strict=True)})

@@ -1,0 +1,109 @@
+"""The map builder: witnesses re-checked independently, determinism, completeness."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from reachmap import epmc, nsv, occlusion
+from reachmap.build import BuildConfig, build_maps
+from reachmap.classify import classify
+from reachmap.config import GridConfig
+from reachmap.ik import solve_pointat_batch
+
+
+def _pin_pose(robot, q, frame):
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    fid = [i for i, f in enumerate(robot.model.frames) if f.name == frame.name][-1]
+    return (robot.T_B_root() * data.oMf[fid]).homogeneous
+
+
+def test_manipulation_witnesses_hold_at_cell_centres(small_map, spot):
+    mm = small_map.manipulation
+    cells = np.argwhere(mm.feasible)
+    assert len(cells) > 50
+    task = spot.config.task
+    for i, j in cells:
+        q = mm.q[i, j]
+        assert spot.in_limits(q)[0]
+        T = _pin_pose(spot, q, spot.tool)
+        tip, axis = T[:3, 3], T[:3, :3] @ spot.tool_axis
+        assert epmc.epmc(tip, axis, np.array([mm.x[i], mm.y[j], 0.0]), task)
+    assert not spot.collides(mm.q[mm.feasible]).any()
+    assert np.isnan(mm.q[~mm.feasible]).all()
+
+
+def test_observation_witnesses_hold_at_cell_centres(small_map, spot):
+    om = small_map.observation
+    cam = spot.config.camera
+    delta = spot.config.task.delta
+    bb = spot.body_boxes
+    n = 0
+    for k, r in enumerate(om.r):
+        for i, j in np.argwhere(om.feasible[k]):
+            q = om.q[k, i, j]
+            assert spot.in_limits(q)[0]
+            T = _pin_pose(spot, q, spot.camera)
+            c = np.array([om.x[i], om.y[j]])
+            assert nsv.coverage_margin(T, cam, c, r) >= 0
+            assert nsv.area_ratio(T, cam, c, r) >= delta
+            assert not occlusion.view_blocked(T[:3, 3], c, r, bb.T, bb.half)
+            n += 1
+    assert n > 100
+    assert not spot.collides(om.q[om.feasible]).any()
+
+
+def test_build_is_deterministic(spot, spot_source, small_map):
+    cfg = small_map.config["build"]
+    g = cfg["grid"]
+    again = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                       BuildConfig(grid=GridConfig(resolution=g["resolution"], r_min=g["r_min"],
+                                                   r_max=g["r_max"], r_step=g["r_step"]),
+                                   n_samples=cfg["n_samples"], seed=cfg["seed"]))
+    assert np.array_equal(again.manipulation.feasible, small_map.manipulation.feasible)
+    assert np.array_equal(again.observation.q, small_map.observation.q, equal_nan=True)
+
+
+def test_grid_covers_the_reach(small_map):
+    assert small_map.extra["feasible_touches_grid_border"] is False
+
+
+def test_default_spot_problem_is_type_ii(small_map):
+    pt = classify(small_map, 0.25)
+    assert pt.type == "II", pt
+    assert 0.2 < pt.frac_m_in_o < 0.95
+
+
+def test_manipulation_border_completeness(small_map, spot, rng):
+    """Independent restarts (random seeds only, no map witnesses) on infeasible cells next
+    to feasible ones rarely find an EPMC solution the builder missed."""
+    mm = small_map.manipulation
+    f = mm.feasible
+    pad = np.pad(f, 1)
+    nb = np.zeros_like(f)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            nb |= pad[1 + di:1 + di + f.shape[0], 1 + dj:1 + dj + f.shape[1]]
+    border = np.argwhere(nb & ~f)
+    pick = border[rng.choice(len(border), size=min(60, len(border)), replace=False)]
+    tg = np.stack([mm.x[pick[:, 0]], mm.y[pick[:, 1]], np.zeros(len(pick))], 1)
+    seeds = rng.uniform(spot.chain.lower, spot.chain.upper, size=(len(pick), 64, spot.nq))
+    res = solve_pointat_batch(spot, tg, seeds, max_iter=150)
+    found = 0
+    for i in range(len(pick)):
+        ok = np.nonzero(res.ok[i])[0]
+        if len(ok) and not spot.collides(res.q[i, ok]).all():
+            found += 1
+    assert found <= math.ceil(0.05 * len(pick)), f"{found} of {len(pick)} border cells solvable"
+
+
+@pytest.mark.parametrize("bad", [dict(resolution=-1), dict(r_step=0)])
+def test_bad_grid(bad):
+    from reachmap.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        GridConfig(**bad)

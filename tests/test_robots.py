@@ -1,0 +1,117 @@
+"""Robot loading: built-in robots, parameter checking and clean errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from reachmap.config import CameraConfig, GridConfig, RobotConfig
+from reachmap.errors import ConfigError, FrameNotFound, RobotModelError
+from reachmap.robot import build_robot
+from reachmap.robots import parse_toml, read_robot, robot_from_texts
+from reachmap.urdfgen import b1_z1_urdf, spot_z1_urdf
+
+
+def test_builtin_urdfs_are_generated_files():
+    """urdf/*.urdf are exactly what reachmap.urdfgen produces (no hand edits, no drift)."""
+    assert read_robot("spot_z1").urdf_text == spot_z1_urdf()
+    assert read_robot("b1_z1").urdf_text == b1_z1_urdf()
+
+
+def test_both_robots_have_six_arm_joints(spot, b1):
+    for r in (spot, b1):
+        assert r.joint_names == ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
+        assert len(r.geom.collisionPairs) > 20
+        assert len(r.body_boxes.names) >= 1
+
+
+def test_b1_feet_touch_the_ground(b1):
+    """body_height of b1_z1 puts the locked feet (spheres) on the ground."""
+    full = pin.buildModelFromXML(b1.urdf_text)
+    data = full.createData()
+    q = pin.neutral(full)
+    for jn, v in b1.config.locked_joints.items():
+        q[full.joints[full.getJointId(jn)].idx_q] = v
+    pin.framesForwardKinematics(full, data, q)
+    for leg in ("FL", "FR", "RL", "RR"):
+        z = data.oMf[full.getFrameId(f"{leg}_foot")].translation[2] + b1.config.body_height
+        assert abs(z - 0.04) < 1e-3  # foot sphere radius
+
+
+def test_spot_camera_is_optical_frame(spot):
+    """Optical frame: z along the torch (flange x), x right, y down at the home pose."""
+    q = spot.q_reference()
+    Tc = spot.frame_pose(q, spot.camera)
+    Tt = spot.frame_pose(q, spot.tool)
+    assert np.allclose(Tc[:3, 2], Tt[:3, 0], atol=1e-9)  # looks along the flame axis
+    cam = spot.config.camera
+    hfov, vfov = cam.fov_deg
+    assert 68 < hfov < 71 and 41 < vfov < 44  # RealSense D435 colour
+
+
+def test_unknown_frame_lists_valid_frames(spot_source):
+    cfg = RobotConfig.from_dict({**spot_source.config.to_dict(), "tool_frame": "nozzle"})
+    with pytest.raises(FrameNotFound) as ei:
+        build_robot(spot_source.urdf_text, cfg)
+    msg = str(ei.value)
+    assert "'nozzle'" in msg and "torch_tip" in msg and "camera_optical" in msg
+    assert "\n" not in msg
+
+
+def test_bad_urdf_is_one_line_error(spot_source):
+    with pytest.raises(RobotModelError) as ei:
+        build_robot("<robot name='x'><link name='a'/><joint", spot_source.config)
+    assert "\n" not in str(ei.value)
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"body_height": -0.1}, "body_height"),
+    ({"body_height": "tall"}, "body_height"),
+    ({"tool_axis": [0, 0, 0]}, "tool_axis"),
+    ({"tool_axis": [1, 0]}, "tool_axis"),
+    ({"camera": {"width": 1280, "height": 720, "fx": -1, "fy": 900, "cx": 640, "cy": 360}},
+     "fx"),
+    ({"task": {"eps_min": 0.2, "eps_max": 0.1}}, "eps_max"),
+    ({"task": {"delta": 1.5}}, "delta"),
+    ({"task": {"delta": math.nan}}, "delta"),
+    ({"colour": "red"}, "unknown parameter"),
+])
+def test_bad_parameters_name_the_key(spot_source, change, needle):
+    d = {**spot_source.config.to_dict(), **change}
+    with pytest.raises(ConfigError) as ei:
+        RobotConfig.from_dict(d)
+    assert needle in str(ei.value)
+
+
+def test_missing_parameter(spot_source):
+    d = spot_source.config.to_dict()
+    del d["camera_frame"]
+    with pytest.raises(ConfigError, match="camera_frame"):
+        RobotConfig.from_dict(d)
+
+
+def test_toml_is_data_only():
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        parse_toml("name = __import__('os').system('true')", "evil.toml")
+
+
+def test_robot_from_map_texts_matches(spot, spot_source):
+    r2 = robot_from_texts(spot_source.urdf_text, spot_source.toml_text)
+    q = spot.q_reference()
+    assert np.allclose(r2.frame_pose(q, "torch_tip"), spot.frame_pose(q, "torch_tip"))
+
+
+def test_grid_config_checks():
+    with pytest.raises(ConfigError):
+        GridConfig(resolution=0.0)
+    with pytest.raises(ConfigError):
+        GridConfig(r_min=0.3, r_max=0.2)
+    assert np.allclose(GridConfig().radii, np.arange(0.20, 0.305, 0.01))
+
+
+def test_camera_config_rejects_fractional_pixels():
+    with pytest.raises(ConfigError):
+        CameraConfig.from_dict({"width": 10.5, "height": 5, "fx": 1, "fy": 1, "cx": 1, "cy": 1})
