@@ -63,8 +63,14 @@ class BuildConfig:
     max_seeds: int = 8  # neighbour witnesses tried per frontier cell
     sample_seeds: int = 16  # nearest forward samples also tried per frontier cell
     roll_variants: int = 8  # tool-roll angles tried for each EPMC solution
+    restarts_m: int = 16  # random restarts tried on every R_m frontier cell
+    restarts_o: int = 8  # random restarts tried on every R_o frontier cell
+    closure_restarts_m: int = 64  # closure pass: restarts on every R_m border cell
+    closure_iters_m: int = 150  # closure pass: LM iterations for R_m
+    closure_restarts_o: int = 24  # closure pass: restarts on every R_o border cell
+    closure_iters_o: int = 30  # closure pass: ascent iterations for R_o
     margin: float = 0.15  # grid margin around the sampled reach [m]
-    pointat_iters: int = 40  # DLS iterations for EPMC
+    pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
     view_good: float = 0.05  # stop the NSV ascent at this quality
 
@@ -185,6 +191,32 @@ class _Flood:
         order = np.argsort(-Sn, axis=1, kind="stable")[:, : self.max_seeds]
         return np.take_along_axis(Qn, order[:, :, None], axis=1)
 
+    def border(self) -> np.ndarray:
+        """Infeasible cells with at least one feasible neighbour, (m, 2)."""
+        return np.argwhere((~self.layer.feasible) & (self._neighbour_count() > 0))
+
+    def close(self, strong: Callable[[np.ndarray], IKResult] | None, pool: np.ndarray,
+              progress: Callable[[int], None] | None = None, rounds: int = 4) -> None:
+        """Closure: hit every border cell with many restarts, grow again, repeat.
+
+        ``strong(cells, seeds)`` is a slower, more thorough solver (more iterations);
+        ``pool`` (k, nq) are restart configurations tried on every border cell.
+        """
+        for _ in range(rounds):
+            cells = self.border()
+            if len(cells) == 0 or len(pool) == 0:
+                return
+            seeds = np.concatenate([self.neighbour_seeds(cells),
+                                    np.broadcast_to(pool, (len(cells),) + pool.shape)], axis=1)
+            solve, self.solve = self.solve, strong or self.solve
+            try:
+                new = self.attempt(cells, seeds)
+            finally:
+                self.solve = solve
+            if not new.any():
+                return
+            self.run(progress)
+
     def run(self, progress: Callable[[int], None] | None = None) -> None:
         """Grow from the feasible cells until no frontier cell becomes feasible."""
         while True:
@@ -203,22 +235,29 @@ class _Flood:
 
 
 class _SampleSeeds:
-    """Seeds for a cell: the forward samples whose ground hit lies nearest its centre."""
+    """Extra seeds for a frontier cell: the forward samples whose ground hit lies nearest
+    its centre, plus a fixed set of random restarts (the same for every cell)."""
 
-    def __init__(self, hits: np.ndarray, Q: np.ndarray, x: np.ndarray, y: np.ndarray, k: int):
+    def __init__(self, hits: np.ndarray, Q: np.ndarray, x: np.ndarray, y: np.ndarray, k: int,
+                 restarts: np.ndarray | None = None):
         from scipy.spatial import cKDTree
 
         self.Q, self.x, self.y = Q, x, y
+        self.restarts = restarts
         self.k = min(k, len(Q))
         self.tree = cKDTree(hits[:, :2]) if len(Q) else None
 
     def __call__(self, cells: np.ndarray) -> np.ndarray:
         nq = self.Q.shape[1]
-        if self.tree is None or self.k == 0:
-            return np.full((len(cells), 0, nq), np.nan)
-        pts = np.stack([self.x[cells[:, 0]], self.y[cells[:, 1]]], 1)
-        _, idx = self.tree.query(pts, k=self.k)
-        return self.Q[np.asarray(idx).reshape(len(cells), self.k)]
+        out = np.full((len(cells), 0, nq), np.nan)
+        if self.tree is not None and self.k > 0:
+            pts = np.stack([self.x[cells[:, 0]], self.y[cells[:, 1]]], 1)
+            _, idx = self.tree.query(pts, k=self.k)
+            out = self.Q[np.asarray(idx).reshape(len(cells), self.k)]
+        if self.restarts is not None and len(self.restarts):
+            R = np.broadcast_to(self.restarts, (len(cells),) + self.restarts.shape)
+            out = np.concatenate([out, R], axis=1)
+        return out
 
 
 def _stage_path(ckpt: Path, name: str) -> Path:
@@ -276,6 +315,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     if cfg.collision:
         Q = Q[~robot.collides(Q)]
     collide = robot.collides if cfg.collision else None
+    restarts = Q[: max(cfg.restarts_m, cfg.restarts_o)].copy()  # collision-free, random
 
     # forward samples: flame axis hits, optical-axis hits
     Tt = fk_batch(robot.chain, robot.tool, Q)
@@ -358,9 +398,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     # ----- R_m
     roll = tool_roll_joints(robot)
 
-    def solve_m(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
+    def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters
+                ) -> IKResult:
         tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
-        res = solve_pointat_batch(robot, tg, seeds, max_iter=cfg.pointat_iters)
+        res = solve_pointat_batch(robot, tg, seeds, max_iter=iters)
         if len(roll) == 0 or not res.ok.any():
             return res
         # Joints that spin the tool about its axis leave EPMC unchanged but not collisions
@@ -387,11 +428,14 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     if lay_m is None:
         t0 = time.perf_counter()
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
-                    _SampleSeeds(P, Qm, x, y, cfg.sample_seeds))
+                    _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]))
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
         fl.run(lambda n: report("R_m", 0, f"{n} cells"))
+        pool_m = Q[: cfg.closure_restarts_m]
+        fl.close(lambda c, sd: solve_m(c, sd, cfg.closure_iters_m), pool_m,
+                 lambda n: report("R_m", 0, f"{n} cells (closure)"))
         lay_m = fl.layer
         lay_m.seconds = time.perf_counter() - t0
         if ckpt:
@@ -402,7 +446,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     layers_o: list[_Layer] = []
     cells_o, okc_o = _cells_of(G, x, y)
     c_fs, s_fs = _group_seeds(cells_o[okc_o], Qo[okc_o], 1, shape)
-    seeds_o = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds)
+    seeds_o = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds, restarts[: cfg.restarts_o])
     for k, r in enumerate(radii):
         name = f"observation_{k:02d}"
         stage = f"R_o r={r:.2f}"
@@ -426,6 +470,14 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             else:
                 fl.attempt(c_fs, s_fs)
             fl.run(lambda n, stage=stage: report(stage, 1 + k, f"{n} cells"))
+
+            def strong_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
+                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+                return solve_view_batch(robot, d, seeds, max_iter=cfg.closure_iters_o,
+                                        good=cfg.view_good)
+
+            fl.close(strong_o, Q[: cfg.closure_restarts_o],
+                     lambda n, stage=stage: report(stage, 1 + k, f"{n} cells (closure)"))
             lay = fl.layer
             lay.seconds = time.perf_counter() - t0
             if ckpt:

@@ -175,6 +175,13 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
             for k in range(nj):
                 Ja[r, k] = J[r, k]
             Ja[r, nj] = a[r] * ct
+        # active set: a joint at a limit whose steepest-descent direction points outward is
+        # frozen (its column dropped), so the others are not held back by the clamping
+        for k in range(nj):
+            g = Ja[0, k] * e[0] + Ja[1, k] * e[1] + Ja[2, k] * e[2]
+            if (q[k] <= lower[k] and g < 0.0) or (q[k] >= upper[k] and g > 0.0):
+                for r in range(3):
+                    Ja[r, k] = 0.0
         for r in range(3):
             for c in range(3):
                 s = 0.0

@@ -5,7 +5,7 @@ implementation. In short::
 
     /                      attrs: schema_version, robot, robot_sha256, config_json,
                                   created_utc, reachmap_version, collision_checked,
-                                  frame, units
+                                  frame, units, attrs_sha256
     /robot/urdf, /robot/toml      full text (scalar variable-length UTF-8 strings)
     /joint_names                  (nq,) fixed-length UTF-8 strings
     /manipulation/{x,y,feasible,q,quality}
@@ -15,15 +15,19 @@ implementation. In short::
 Integrity: every array dataset is chunked with HDF5's fletcher32 filter (so a flipped byte
 in a chunk fails the read) and carries a ``sha256`` attribute over its values (see
 :func:`array_sha256`), which :func:`load_map` recomputes; the two texts are covered by
-``robot_sha256`` (see :func:`robot_sha256`). Files use the HDF5 1.10 object formats
-(``libver=("v110", "v110")``), whose metadata blocks carry their own checksums.
+``robot_sha256`` (see :func:`robot_sha256`) and the string attributes by
+``attrs_sha256`` (see :func:`attrs_sha256`). Files use the HDF5 1.10 object formats
+(``libver=("v110", "v110")``), whose metadata blocks carry their own checksums; the
+global heap (variable-length string storage), which has none, is checked structurally
+before HDF5 parses it (HDF5 can hang on a corrupted one).
 
 Safety: nothing is pickled, executed or evaluated. Files hold only numbers and strings,
 and attributes are parsed with :func:`json.loads` only.
 
-Writing is atomic: :func:`save_map` writes a temporary file in the target directory,
-fsyncs it, renames it over the target and fsyncs the directory, so a reader sees either
-the old file or the complete new one, never a partial file.
+Writing is atomic: :func:`save_map` builds the file image in memory, writes it to a
+temporary file in the target directory, fsyncs it, renames it over the target and fsyncs
+the directory, so a reader sees either the old file or the complete new one, never a
+partial file.
 """
 
 from __future__ import annotations
@@ -474,9 +478,16 @@ def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
     return tuple(chunk)
 
 
-def _write_file(tmp: str, m: ReachMap, attrs: dict[str, Any],
-                arrays: dict[str, np.ndarray], stats: str) -> None:
-    with h5py.File(tmp, "w", libver=_LIBVER) as f:
+def _encode(m: ReachMap, attrs: dict[str, Any], arrays: dict[str, np.ndarray],
+            stats: str) -> bytes:
+    """The complete HDF5 file image, built in memory (HDF5 core driver, nothing on disk).
+
+    Building in memory keeps every disk error (ENOSPC, EFBIG, EIO) in plain Python
+    writes, where it is a clean OSError, instead of inside HDF5, which does not recover
+    well from failed writes (a file it cannot flush can crash the interpreter at exit).
+    """
+    name = f"reachmap-image-{os.getpid()}-{id(m)}.h5"
+    with h5py.File(name, "w", driver="core", backing_store=False, libver=_LIBVER) as f:
         for k, v in attrs.items():
             f.attrs[k] = v
         for g, desc in _GROUPS.items():
@@ -500,6 +511,14 @@ def _write_file(tmp: str, m: ReachMap, attrs: dict[str, Any],
             d.attrs["sha256"] = array_sha256(a)
         f["/build"].attrs["stats_json"] = stats
         f.flush()
+        return f.id.get_file_image()
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view[: 1 << 24])
+        view = view[n:]
 
 
 def _compact_text(f: h5py.File, name: str, text: str) -> h5py.Dataset:
@@ -515,9 +534,8 @@ def _compact_text(f: h5py.File, name: str, text: str) -> h5py.Dataset:
     return d
 
 
-def _fsync_path(p: str, directory: bool = False) -> None:
-    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
-    fd = os.open(p, flags)
+def _fsync_dir(p: str) -> None:
+    fd = os.open(p, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
         os.fsync(fd)
     finally:
@@ -560,11 +578,11 @@ def _reason(e: BaseException) -> str:
 def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = True) -> Path:
     """Write ``m`` to ``path`` atomically and return the path.
 
-    The map is validated first (the same checks as :func:`load_map`), then written to a
-    temporary file in the target directory, flushed and fsynced, renamed onto ``path``
-    (``os.replace``) and the directory fsynced. On any failure, including disk full and
-    ``KeyboardInterrupt``, the temporary file is removed and an existing file at ``path``
-    is left untouched.
+    The map is validated first (the same checks as :func:`load_map`) and encoded in
+    memory, then written to a temporary file in the target directory, fsynced, renamed
+    onto ``path`` (``os.replace``) and the directory fsynced. On any failure, including
+    disk full and ``KeyboardInterrupt``, the temporary file is removed and an existing
+    file at ``path`` is left untouched.
 
     ``created_utc`` and ``reachmap_version`` are filled in when empty. ``robot_sha256``
     must equal :func:`robot_sha256` of the two texts.
@@ -593,16 +611,24 @@ def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = Tru
     except OSError:
         old_mode = 0o666 & ~_umask()
     try:
+        image = _encode(m, attrs, arrays, stats)
+    except ReachmapError:
+        raise
+    except Exception as e:  # h5py may raise anything
+        raise MapWriteError(f"{target}: cannot write map: {_reason(e)}") from None
+    try:
         fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{dest.name}.", suffix=".tmp")
     except OSError as e:
         raise MapWriteError(f"{target}: cannot write map in directory {str(parent)!r}: "
                             f"{_reason(e)}") from None
-    os.close(fd)
     done = False
     try:
-        _write_file(tmp, m, attrs, arrays, stats)
-        os.chmod(tmp, old_mode)
-        _fsync_path(tmp)
+        try:
+            _write_all(fd, image)
+            os.fchmod(fd, old_mode)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         if overwrite:
             os.replace(tmp, dest)
         else:
@@ -623,7 +649,7 @@ def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = Tru
     finally:
         if done:
             try:
-                _fsync_path(str(parent), directory=True)
+                _fsync_dir(str(parent))
             except OSError:  # some file systems cannot fsync a directory
                 pass
     return target
@@ -663,7 +689,7 @@ def _open(p: Path) -> Iterator[h5py.File]:
         raise MapFormatError(f"{p}: is a directory, not a map file")
     try:
         f = h5py.File(p, "r")
-    except Exception as e:  # noqa: BLE001 - h5py raises OSError, sometimes others
+    except Exception as e:  # h5py raises OSError, sometimes others
         raise MapFormatError(f"{p}: {_open_failure(p, e)}") from None
     try:
         _check_global_heaps(p)
@@ -675,7 +701,7 @@ def _open(p: Path) -> Iterator[h5py.File]:
     finally:
         try:
             f.close()
-        except Exception:  # noqa: BLE001, S110 - nothing to report at close
+        except Exception:  # nothing to report at close
             pass
 
 
@@ -778,13 +804,13 @@ def _attr(f: h5py.File, name: str, kind: str, required: bool = True) -> Any:
 def _get(f: h5py.File, name: str, what: str) -> Any:
     try:
         exists = name in f
-    except Exception:  # noqa: BLE001
+    except Exception:
         exists = False
     if not exists:
         raise _Invalid(name, f"missing {what}")
     try:
         return f[name]
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         raise _Invalid(name, f"cannot open {what} (file corrupted?): {_reason(e)}") from None
 
 
@@ -829,7 +855,7 @@ def _read_array(f: h5py.File, spec: _DS) -> np.ndarray:
         raise _Invalid(spec.name, "is a scalar, expected an array")
     try:
         a = d[()]
-    except Exception as e:  # noqa: BLE001 - h5py raises OSError on filter/checksum failure
+    except Exception as e:  # h5py raises OSError on filter/checksum failure
         raise _Invalid(spec.name, f"cannot read data, checksum or decompression failed "
                                   f"({_reason(e)})") from None
     digest = d.attrs.get("sha256")
@@ -853,7 +879,7 @@ def _read_text(f: h5py.File, name: str) -> str:
         raise _Invalid(name, f"must be a scalar string, got dtype {d.dtype} shape {d.shape}")
     try:
         v = d[()]
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         raise _Invalid(name, f"cannot read text ({_reason(e)})") from None
     if isinstance(v, bytes):
         try:
@@ -988,7 +1014,7 @@ def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None
             raise MapFormatError(f"{p}: {e}") from None
         except ReachmapError:
             raise
-        except Exception as e:  # noqa: BLE001 - any h5py/numpy failure is a format error
+        except Exception as e:  # any h5py/numpy failure is a format error
             raise MapFormatError(f"{p}: cannot read map ({_reason(e)})") from None
 
 
@@ -1017,7 +1043,7 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
             return _header(f, p)
         except _Invalid as e:
             raise MapFormatError(f"{p}: {e}") from None
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise MapFormatError(f"{p}: cannot read map header ({_reason(e)})") from None
 
 

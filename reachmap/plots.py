@@ -495,7 +495,7 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
     _draw_lines(ax_b, in_o, RO_IN)
     _draw_lines(ax_b, ob_m, RM_OUT)
     _draw_lines(ax_b, in_m, RM_IN)
-    _draw_footprint(ax_b, polys, fill="#f0f0f0", arrow=True, zorder=4)
+    _draw_footprint(ax_b, polys, lw=1.4, arrow=True, zorder=4)
     if mount is not None:
         ax_b.plot(*mount, marker="P", color="k", ms=9, mec="w", zorder=7, ls="none")
     wit_o = _ray_witnesses(x, y, fo, mount if mount is not None else np.zeros(2))
@@ -519,7 +519,7 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
         Line2D([], [], color=RO_IN, lw=1.6, label="R_o inner boundary"),
         Line2D([], [], color=RM_OUT, lw=1.6, label="R_m outer boundary"),
         Line2D([], [], color=RM_IN, lw=1.6, label="R_m inner boundary"),
-        Patch(facecolor="#f0f0f0", edgecolor=BODY_EDGE, label="body boxes (footprint)"),
+        Patch(facecolor="none", edgecolor=BODY_EDGE, label="body boxes (footprint), heading"),
         Line2D([], [], marker="P", color="k", mec="w", ms=9, ls="none", label="arm mount"),
         Line2D([], [], marker="^", color="w", mec="k", ms=8, ls="none",
                label="witness cells of (c), (d)"),
@@ -553,8 +553,7 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
     if wit_o is not None:  # one example body pose: the R_o inner-boundary witness
         (i, j) = wit_o[0]
         bp = body_positions_world(np.array([[x[i], y[j]]]), tw, yaw)[0]
-        _draw_footprint(ax_w, polys, (bp[0], bp[1], yaw), fill="#f0f0f0", arrow=True,
-                        zorder=6)
+        _draw_footprint(ax_w, polys, (bp[0], bp[1], yaw), lw=1.4, arrow=True, zorder=6)
     rmax = max([b for _, b in rings_o + rings_m] + [rk])
     _set_limits(ax_w, (tw[0] - rmax, tw[0] + rmax, tw[1] - rmax, tw[1] + rmax), 0.1)
     ax_w.set_xlabel("world x [m]")
@@ -572,7 +571,7 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
                label=f"R_o over all yaws: |X_b − X_w| ∈ {ro_txt} m"),
         Line2D([], [], color=RM_OUT, lw=1.1, ls=(0, (5, 3)),
                label=f"R_m over all yaws: |X_b − X_w| ∈ {rm_txt} m"),
-        Patch(facecolor="#f0f0f0", edgecolor=BODY_EDGE,
+        Patch(facecolor="none", edgecolor=BODY_EDGE,
               label="body at the R_o inner-boundary witness (arrow: heading)"),
     ]
     ax_w.legend(handles=handles_w, loc="upper center", bbox_to_anchor=(0.5, -0.09),
@@ -618,7 +617,7 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
             ttl = (f"{label} R_m side view: torch tip {t.eps_min:g}-{t.eps_max:g} m from the "
                    f"MPOI, aimed within {t.pointing_tol_deg:g}°")
         ax_s.set_title(ttl, fontsize=10)
-        ax_s.legend(handles=hs, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=2,
+        ax_s.legend(handles=hs, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncols=2,
                     fontsize=8, frameon=False)
 
     cam = (robot.config.camera if robot is not None else None)
@@ -850,7 +849,7 @@ def plot_problem_types(cases: Sequence[ProblemCase]) -> Figure:
         lines = [f"({'abcd'[k]}) classifier: Type {pt.type}"
                  + (f"  (chosen for Type {case.expected})"
                     if case.expected and case.expected != pt.type else ""),
-                 _wrap(case.label or m.robot, 64),
+                 _wrap(case.label or m.robot, 72),
                  f"R_o {pt.area_o:.2f} m², R_m {pt.area_m:.2f} m², overlap "
                  f"{pt.area_overlap:.2f} m²; fx = {cam.get('fx', float('nan')):g} px, "
                  f"δ = {task.get('delta', float('nan')):g}"]
@@ -862,14 +861,14 @@ def plot_problem_types(cases: Sequence[ProblemCase]) -> Figure:
         Patch(facecolor=RO_FILL, label="R_o(TROI) only"),
         Patch(facecolor=RM_FILL, label="R_m(MPOI) only"),
         Patch(facecolor=OVERLAP_FILL, label="R_o ∩ R_m"),
-        Line2D([], [], color=RO_OUT, label="R_o outer / "),
-        Line2D([], [], color=RO_IN, label="inner boundary"),
-        Line2D([], [], color=RM_OUT, label="R_m outer / "),
-        Line2D([], [], color=RM_IN, label="inner boundary"),
+        Line2D([], [], color=RO_OUT, label="R_o outer boundary"),
+        Line2D([], [], color=RO_IN, label="R_o inner boundary"),
+        Line2D([], [], color=RM_OUT, label="R_m outer boundary"),
+        Line2D([], [], color=RM_IN, label="R_m inner boundary"),
         Patch(facecolor=TROI_COLOR, alpha=0.35, edgecolor=TROI_COLOR, label="TROI"),
         Line2D([], [], marker="*", color=MPOI_COLOR, mec="k", ms=12, ls="none", label="MPOI"),
     ]
-    fig.legend(handles=handles, loc="outside lower center", ncols=9, fontsize=8,
+    fig.legend(handles=handles, loc="outside lower center", ncols=5, fontsize=8.5,
                frameon=False)
     robots = sorted({c.reach_map.robot for c in cases})
     res = sorted({round(c.reach_map.manipulation.resolution * 100, 1) for c in cases})
@@ -1007,22 +1006,30 @@ def plot_plan(source: ReachMap | Regions, start: Sequence[float], troi: Sequence
     rng = np.random.default_rng(seed)
     samples = planners[algs[0]].mpoi.sample(rng, t[:2], float(t[2]), int(n_samples))
 
-    fig = _new_figure((6.0 * len(algs), 7.4))
+    boxes = []
+    for a in algs:
+        pl = plans[a]
+        boxes += [_region_extent(regions, "o", t[:2], float(pl.k1[2]), float(t[2])),
+                  _region_extent(regions, "m", t[:2], float(pl.k3[2]), float(t[2])),
+                  np.array([pl.start[:2], pl.k1[:2], pl.k3[:2], pl.kmax[:2]])]
+    box = _bbox(*[b for b in boxes if len(b)])
+    margin = 0.45
+    dx, dy = box[1] - box[0] + 2 * margin, box[3] - box[2] + 2 * margin
+    panel_w = 5.6 if len(algs) > 1 else 8.0
+    fig = _new_figure((panel_w * len(algs), panel_w * dy / dx + 2.2))
     axs = fig.subplots(1, len(algs), squeeze=False, sharex=True, sharey=True)[0]
     names = {"a": "a: deterministic", "b": "b: decoupled", "c": "c: CAPM"}
-    boxes = []
+    label_box = dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8)
     for ax, a in zip(axs, algs, strict=True):
         pl = plans[a]
         _region_layer(ax, regions, "o", t[:2], float(pl.k1[2]), float(t[2]), RO_FILL, RO_OUT,
                       RO_IN)
         _region_layer(ax, regions, "m", t[:2], float(pl.k3[2]), float(t[2]), RM_FILL, RM_OUT,
                       RM_IN)
-        boxes += [_region_extent(regions, "o", t[:2], float(pl.k1[2]), float(t[2])),
-                  _region_extent(regions, "m", t[:2], float(pl.k3[2]), float(t[2]))]
-        ax.add_patch(Circle((t[0], t[1]), t[2], facecolor=TROI_COLOR, alpha=0.3,
-                            edgecolor=TROI_COLOR, lw=1.5, zorder=5))
-        ax.plot(samples[:, 0], samples[:, 1], ".", color="#555555", ms=2.0, alpha=0.6,
-                zorder=6)
+        ax.plot(samples[:, 0], samples[:, 1], ".", color="#555555", ms=1.6, alpha=0.5,
+                zorder=5)
+        ax.add_patch(Circle((t[0], t[1]), t[2], facecolor=TROI_COLOR, alpha=0.25,
+                            edgecolor=TROI_COLOR, lw=1.8, zorder=6))
         x0, k1, k3, km = pl.start, pl.k1, pl.k3, pl.kmax
         ax.plot([x0[0], k1[0]], [x0[1], k1[1]], "-", color="k", lw=2.0, zorder=7)
         if a == "a":
@@ -1031,13 +1038,15 @@ def plot_plan(source: ReachMap | Regions, start: Sequence[float], troi: Sequence
             ax.plot([k1[0], km[0]], [k1[1], km[1]], "--", color="#1f77b4", lw=2.0, zorder=7)
             ax.plot([k1[0], k3[0], km[0]], [k1[1], k3[1], km[1]], "-.", color="#ff7f0e",
                     lw=2.0, zorder=7)
-        states = [(x0, "x0", "#7f7f7f"), (km, "kmax", "#7f7f7f"), (k1, "k1", "k")]
+        states = [(x0, "x0", "#7f7f7f", (0, 16)), (km, "kmax", "#7f7f7f", (0, 16)),
+                  (k1, "k1", "k", (0, -22))]
         if a != "a":
-            states.append((k3, "k3", "#ff7f0e"))
-        for pose, lab, col in states:
-            _draw_footprint(ax, polys, pose, color=col, lw=1.2, arrow=True, zorder=8)
-            ax.annotate(lab, (pose[0], pose[1]), xytext=(6, -12), textcoords="offset points",
-                        fontsize=9, color=col, zorder=9, fontweight="bold")
+            states.append((k3, "k3", "#c85a00", (0, 16)))
+        for pose, lab, col, off in states:
+            _draw_footprint(ax, polys, pose, color=col, lw=1.3, arrow=True, zorder=8)
+            ax.annotate(lab, (pose[0], pose[1]), xytext=off, textcoords="offset points",
+                        fontsize=9, color=col, zorder=11, fontweight="bold", ha="center",
+                        va="center", bbox=label_box)
         if mpoi is not None:
             run = planners[a].replan(pl, np.asarray(mpoi, float))
             ax.plot(mpoi[0], mpoi[1], marker="*", color=MPOI_COLOR, mec="k", ms=14, zorder=10,
@@ -1045,8 +1054,8 @@ def plot_plan(source: ReachMap | Regions, start: Sequence[float], troi: Sequence
             fp = run.flame_pose
             _draw_footprint(ax, polys, fp, color="#d62728", lw=1.6, ls="--", arrow=True,
                             zorder=9)
-            ex = (f"\nobserved MPOI: {'acts in place' if run.in_place else 'repositions'}, "
-                  f"c = {run.energy:.2f}")
+            ex = (f"\nobserved MPOI: {'acts in place at k1' if run.in_place else 'repositions'}"
+                  f", c = {run.energy:.2f}")
         else:
             ex = ""
         if a == "a":
@@ -1058,12 +1067,10 @@ def plot_plan(source: ReachMap | Regions, start: Sequence[float], troi: Sequence
         ax.set_xlabel("world x [m]")
         ax.grid(True, alpha=0.3)
         ax.set_aspect("equal", adjustable="box")
-        boxes.append(np.array([x0[:2], k1[:2], k3[:2], km[:2]]))
     axs[0].set_ylabel("world y [m]")
-    box = _bbox(*[b for b in boxes if len(b)])
     for ax in axs:
-        ax.set_xlim(box[0] - 0.4, box[1] + 0.4)
-        ax.set_ylim(box[2] - 0.4, box[3] + 0.4)
+        ax.set_xlim(box[0] - margin, box[1] + margin)
+        ax.set_ylim(box[2] - margin, box[3] + margin)
     handles = [
         Patch(facecolor=TROI_COLOR, alpha=0.3, edgecolor=TROI_COLOR, label="TROI"),
         Line2D([], [], marker=".", color="#555555", ls="none", ms=6,
@@ -1122,37 +1129,44 @@ def plot_study(result: StudyResult, paper: bool = True) -> Figure:
     if has_bc:
         rows.append(["η_bc", ""] + [f"{v:.3f}" for v in result.eta_bc()])
     ax_t.axis("off")
-    tab = ax_t.table(cellText=rows, colLabels=["Alg.", "success %"] + [f"{v:g} m" for v in ls],
-                     loc="upper center", cellLoc="center")
+    heads = ["Alg.", "%"] + [f"{v:g}" for v in ls]
+    widths = [0.13, 0.13] + [0.74 / len(ls)] * len(ls)
+    top = [0.52, 0.40] if paper else [0.1, 0.8]
+    tab = ax_t.table(cellText=rows, colLabels=heads, colWidths=widths, cellLoc="center",
+                     bbox=[0.0, top[0], 1.0, top[1]])
     tab.auto_set_font_size(False)
     tab.set_fontsize(9.5)
-    tab.scale(1.0, 1.6)
+    ax_t.text(0.5, top[0] + top[1] + 0.03, "this run", transform=ax_t.transAxes,
+              ha="center", fontsize=10, fontweight="bold")
     if paper:
         pr = [[a, f"{PAPER_TABLE_II['success_pct'][a]}"]
               + [f"{v:.2f}" for v in PAPER_TABLE_II["avg_cost"][a]] for a in algs]
         pr.append(["η_bc", ""] + [f"{v:.2f}" for v in PAPER_TABLE_II["eta_bc"]])
-        t2 = ax_t.table(cellText=pr, colLabels=["paper", "%"] + [f"{v:g} m" for v in
-                                                                PATH_LENGTHS_PAPER],
-                        loc="lower center", cellLoc="center")
+        heads_p = ["Alg.", "%"] + [f"{v:g}" for v in PATH_LENGTHS_PAPER]
+        widths_p = [0.13, 0.13] + [0.74 / len(PATH_LENGTHS_PAPER)] * len(PATH_LENGTHS_PAPER)
+        t2 = ax_t.table(cellText=pr, colLabels=heads_p, colWidths=widths_p, cellLoc="center",
+                        bbox=[0.0, 0.0, 1.0, 0.40])
         t2.auto_set_font_size(False)
-        t2.set_fontsize(8.5)
-        t2.scale(1.0, 1.35)
+        t2.set_fontsize(9)
         for cell in t2.get_celld().values():
             cell.set_text_props(color="#555555")
-    ax_t.set_title("Table II: success rate and Avg(c) at each path length L"
-                   + (" (top: this run; bottom: the paper)" if paper else ""), fontsize=10)
+        ax_t.text(0.5, 0.43, "the paper (Table II, its own energy units)",
+                  transform=ax_t.transAxes, ha="center", fontsize=10, color="#555555")
+    ax_t.set_title("Table II: success % (all runs) and Avg(c) at path length L [m]",
+                   fontsize=10)
 
     for a in algs:
         ax.plot(ls, result.avg_cost(a), "o-", color=colors[a], lw=2,
                 label=f"{names[a]} (success {100 * result.success_rate(a):.1f}%)")
         if paper and len(ls) == len(PATH_LENGTHS_PAPER):
             ax.plot(PATH_LENGTHS_PAPER, PAPER_TABLE_II["avg_cost"][a], "x--", color=colors[a],
-                    lw=1, alpha=0.45, label=f"paper {a}")
+                    lw=1, alpha=0.45, label=f"paper Table II, {a}")
     if has_bc:
-        c = result.avg_cost("c")
-        for xv, yv, e in zip(ls, c, result.eta_bc(), strict=True):
-            ax.annotate(f"η_bc={e:.3f}", (xv, yv), textcoords="offset points", xytext=(0, -15),
-                        ha="center", fontsize=8, color=colors["c"])
+        b = result.avg_cost("b")
+        for xv, yv, e in zip(ls, b, result.eta_bc(), strict=True):
+            ax.annotate(f"η_bc = {e:.3f}", (xv, yv), textcoords="offset points", xytext=(0, 9),
+                        ha="center", fontsize=8.5, color="#2ca02c")
+        ax.margins(x=0.07, y=0.12)
     ax.set_xlabel("path length L [m]")
     ax.set_ylabel("Avg(c) [energy units]")
     ax.grid(True, alpha=0.3)
@@ -1272,6 +1286,8 @@ def add_subparsers(sub: Any) -> None:
                      "(Table II)",
         description="Draw a figure from the real maps and planners and save it as PNG, PDF "
                     "or SVG. Poses are x,y,yaw in the world [m, m, rad]; a TROI is x,y,r [m].")
+    # values such as "-1.5,-0.5,0" are poses, not options
+    p._negative_number_matcher = re.compile(r"^-(\d|\.\d)")
     p.add_argument("kind", choices=("regions", "types", "plan", "simulation"))
     p.add_argument("--map", help="map file (default maps/spot_z1.h5; for types: the map of "
                                  "the default robot for Types II and IV, else built small)")

@@ -105,7 +105,9 @@ def wilson_interval(k: int, n: int, z: float = _Z95) -> tuple[float, float]:
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 # -------------------------------------------------------------------------- reports
@@ -218,6 +220,7 @@ class FNMapResult:
         sampled: cells searched.
         found: sampled cells where the independent search found a valid configuration.
         found_cells: those cells, ``(i, j)`` or ``(k, i, j)``.
+        sampled_cells: every searched cell, same form.
         per_layer: for R_o, ``{r: [sampled, found]}`` with r [m] as a string key.
         seconds: wall time of the search [s].
     """
@@ -227,6 +230,7 @@ class FNMapResult:
     sampled: int = 0
     found: int = 0
     found_cells: list[tuple[int, ...]] = field(default_factory=list)
+    sampled_cells: list[tuple[int, ...]] = field(default_factory=list)
     per_layer: dict[str, list[int]] = field(default_factory=dict)
     seconds: float = 0.0
 
@@ -898,6 +902,7 @@ def _run_search(m: ReachMap, ck: _Checker, cells_m: np.ndarray, cells_o: np.ndar
         cell = (int(i), int(j))
         q = srch.search_epmc((mm.x[i], mm.y[j]), seeds_of("R_m", cell))
         rm.sampled += 1
+        rm.sampled_cells.append(cell)
         if q is not None:
             rm.found += 1
             rm.found_cells.append(cell)
@@ -910,6 +915,7 @@ def _run_search(m: ReachMap, ck: _Checker, cells_m: np.ndarray, cells_o: np.ndar
         q = srch.search_nsv((om.x[i], om.y[j]), float(om.r[k]), seeds_of("R_o", cell))
         key = f"{om.r[k]:.3f}"
         ro.sampled += 1
+        ro.sampled_cells.append(cell)
         ro.per_layer[key][0] += 1
         if q is not None:
             ro.found += 1

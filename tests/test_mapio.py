@@ -461,6 +461,38 @@ def test_single_byte_flips_across_file_never_silent(saved):
         assert_maps_equal(got, m)  # the byte was unused (padding, free space, units text)
 
 
+def test_corrupted_global_heap_fails_fast(saved):
+    """A zeroed object header in a global heap collection (where variable-length strings
+    live) makes HDF5 2.0 loop forever; load_map and read_header must refuse it at once.
+    Run in a subprocess so that a regression fails the test instead of hanging it."""
+    import struct
+
+    _, p = saved
+    data = bytearray(p.read_bytes())
+    start = data.find(b"GCOL\x01\x00\x00\x00")
+    assert start > 0
+    pos = start + 16
+    n = struct.unpack_from("<Q", data, pos + 8)[0]
+    pos += 16 + (n + 7) // 8 * 8  # header of the second heap object
+    data[pos:pos + 16] = bytes(16)
+    p.write_bytes(bytes(data))
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(REPO)!r})
+        from reachmap.errors import MapFormatError
+        from reachmap.mapio import load_map, read_header
+        for fn in (load_map, read_header):
+            try:
+                fn({str(p)!r})
+            except MapFormatError as e:
+                print("OK", e)
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=60)
+    assert r.stdout.count("OK") == 2, (r.stdout, r.stderr)
+    assert "global heap" in r.stdout
+
+
 def test_valid_hdf5_edit_without_sha_update_detected(saved):
     m, p = saved
     q = m.manipulation.q.copy()
@@ -529,8 +561,8 @@ def _modified(m: ReachMap, group: str, field: str, value) -> np.ndarray:
         ("/observation/q", lambda a: a[:2], "shape"),
         ("/observation/feasible", lambda a: a[:, :, :-1], "shape"),
         ("/observation/quality", lambda a: a[0], "shape"),
-        ("/observation/r", lambda a: a[:2], "shape"),
-        ("/manipulation/x", lambda a: a[:-1], "shape"),
+        ("/observation/r", lambda a: a[:2], "/observation/feasible: has shape"),
+        ("/manipulation/x", lambda a: a[:-1], "/manipulation/feasible: has shape"),
         ("/manipulation/y", lambda a: a[None], "1-D"),
         ("/manipulation/x", lambda a: np.r_[a[:-1], a[-1] + 0.01], "uniformly"),
         ("/manipulation/x", lambda a: a[::-1].copy(), "increasing"),
@@ -538,7 +570,8 @@ def _modified(m: ReachMap, group: str, field: str, value) -> np.ndarray:
         ("/observation/x", lambda a: np.r_[a[:-1], np.nan], "finite"),
         ("/observation/r", lambda a: a[::-1].copy(), "increasing"),
         ("/observation/r", lambda a: a - 1.0, "> 0"),
-        ("/manipulation/feasible", lambda a: np.where(a == 1, 2, 0), "0 and 1"),
+        ("/manipulation/feasible", lambda a: np.where(a == 1, 2, 0).astype(np.uint8),
+         "0 and 1"),
     ],
 )
 def test_inconsistent_content(saved, name, edit, why):
@@ -548,7 +581,9 @@ def test_inconsistent_content(saved, name, edit, why):
     replace_dataset(p, name, edit(data))
     with pytest.raises(MapFormatError) as ei:
         load_map(p)
-    assert name in str(ei.value) and why in str(ei.value)
+    msg = str(ei.value)
+    assert str(p) in msg and why in msg
+    assert name in msg or why.startswith("/")  # a grid change shows in the dependent array
 
 
 @pytest.mark.parametrize("group", ["/manipulation", "/observation"])
@@ -660,6 +695,61 @@ def test_unwritable_directory(tmp_path):
         d.chmod(0o755)
 
 
+def test_unwritable_directory_simulated(tmp_path, monkeypatch):
+    """What an unprivileged user gets from an unwritable directory (runs even as root)."""
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(mapio.tempfile, "mkstemp", denied)
+    with pytest.raises(MapWriteError) as ei:
+        save_map(make_map(), tmp_path / "m.h5")
+    msg = str(ei.value)
+    assert "m.h5" in msg and "Permission denied" in msg and str(tmp_path) in msg
+    assert dir_listing(tmp_path) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="needs root")
+def test_unwritable_directory_as_unprivileged_user():
+    """Root ignores directory permissions, so run the writer as user nobody (uid 65534)."""
+    import tempfile
+
+    base = Path(tempfile.mkdtemp(prefix="reachmap-ro-"))
+    try:
+        base.chmod(0o755)
+        ro = base / "ro"
+        ro.mkdir(mode=0o555)
+        ro.chmod(0o555)
+        script = textwrap.dedent(f"""
+            import sys
+            sys.path.insert(0, {str(REPO)!r})
+            sys.path.insert(0, {str(Path(__file__).parent)!r})
+            from test_mapio import make_map
+            from reachmap.mapio import MapWriteError, save_map
+            print("READY", flush=True)
+            try:
+                save_map(make_map(), {str(ro / "m.h5")!r})
+            except MapWriteError as e:
+                print(e)
+                sys.exit(3)
+        """)
+        try:
+            r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                               timeout=120, user=65534, cwd="/")
+        except (OSError, subprocess.SubprocessError) as e:
+            pytest.skip(f"cannot run as user nobody: {e}")
+        if "READY" not in r.stdout:
+            pytest.skip(f"user nobody cannot import the package: {r.stderr[-300:]}")
+        assert r.returncode == 3, (r.returncode, r.stdout, r.stderr)
+        assert "m.h5" in r.stdout and "ermission denied" in r.stdout
+        assert dir_listing(ro) == []
+    finally:
+        ro.chmod(0o755)
+        import shutil
+
+        shutil.rmtree(base)
+
+
 @pytest.mark.parametrize("exc", [RuntimeError("boom"), OSError(28, "No space left on device"),
                                  KeyboardInterrupt()])
 def test_failure_part_way_keeps_old_file(saved, monkeypatch, exc):
@@ -683,6 +773,37 @@ def test_failure_part_way_keeps_old_file(saved, monkeypatch, exc):
     assert len(calls) == 5
     assert p.read_bytes() == before
     assert dir_listing(p.parent) == ["map.h5"]
+
+
+@pytest.mark.parametrize("exc", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_failure_during_disk_write_keeps_old_file(saved, monkeypatch, exc):
+    _, p = saved
+    before = p.read_bytes()
+    real = os.write
+    calls = []
+
+    def failing(fd, data):
+        calls.append(1)
+        if len(calls) == 2:
+            raise exc
+        return real(fd, data[: max(1, len(data) // 3)])  # short writes, then failure
+
+    monkeypatch.setattr(mapio.os, "write", failing)
+    expected = KeyboardInterrupt if isinstance(exc, KeyboardInterrupt) else MapWriteError
+    with pytest.raises(expected) as ei:
+        save_map(make_map(seed=5), p)
+    if expected is MapWriteError:
+        assert str(p) in str(ei.value) and "No space left" in str(ei.value)
+    assert len(calls) == 2
+    assert p.read_bytes() == before
+    assert dir_listing(p.parent) == ["map.h5"]
+
+
+def test_short_writes_complete(tmp_path, monkeypatch):
+    real = os.write
+    monkeypatch.setattr(mapio.os, "write", lambda fd, data: real(fd, data[:1000]))
+    p = save_map(make_map(), tmp_path / "m.h5")
+    assert_maps_equal(load_map(p), make_map())
 
 
 def test_failure_at_rename_keeps_old_file(saved, monkeypatch):

@@ -40,10 +40,10 @@ from .regions import (  # noqa: E402
     MapRegions,
     Regions,
     RingRegions,
-    candidates_ro,
     candidates_rm,
-    in_ro,
+    candidates_ro,
     in_rm,
+    in_ro,
 )
 
 __all__ = [

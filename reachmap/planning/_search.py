@@ -30,6 +30,17 @@ def _rot(a1: float, a2: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def _rot2_lb(a1: float, a2: float) -> float:
+    """Lower bound of rot(a1, a) + rot(a, a2) over every middle yaw a.
+
+    rot = g(theta) = 1 - cos(theta / 2) of the geodesic yaw difference theta in [0, pi] is
+    increasing and *convex*, so g(t1) + g(t2) >= 2 g((t1 + t2) / 2) >= 2 g(theta_12 / 2).
+    """
+    th = abs((a2 - a1 + math.pi) % (2.0 * math.pi) - math.pi)
+    return 2.0 * (1.0 - math.cos(0.25 * th))
+
+
+@njit(cache=True, inline="always")
 def _seg_range(ax: float, ay: float, bx: float, by: float, tx: float, ty: float,
                rmax: float) -> tuple[float, float]:
     """Parameter interval [t0, t1] of A + t (B - A), t in [0, 1], within rmax of T."""
@@ -571,7 +582,7 @@ def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
 
     The candidate is X1 = T - R(yaw_j) pts[i] with p = pvals[i]. Objective: ``c0 + c_l``
     (``use_p`` False, Alg. b) or ``c0 + p c_u + (1 - p) c_l`` (eq. 13, Alg. c) where
-    c_l >= 1 + [end not free] + gamma (D_lb + beta rot(yaw1, yaw_max)), D_lb from the
+    c_l >= 1 + [end not free] + gamma (D_lb + beta rot2_lb(yaw1, yaw_max)), D_lb from the
     annulus [rmin, rmax] around T that contains every R_m(T) body position. Candidates
     farther than ``fr`` from (fx, fy) get +inf when ``fr > 0``.
 
@@ -589,9 +600,11 @@ def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
     sy = np.sin(yaws)
     r0 = np.empty(k)
     rm = np.empty(k)
+    rl = np.empty(k)
     for j in range(k):
         r0[j] = beta * _rot(x0[2], yaws[j])
         rm[j] = beta * _rot(yaws[j], xm[2])
+        rl[j] = beta * _rot2_lb(yaws[j], xm[2])
     for i in prange(n):
         px = pts[i, 0]
         py = pts[i, 1]
@@ -624,7 +637,7 @@ def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
             else:
                 dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
                 dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
-            vl = 1.0 + end_move + gamma * (dlb + rm[j])
+            vl = 1.0 + end_move + gamma * (dlb + rl[j])
             c0[i, j] = v0
             cu[i, j] = vu
             if use_p:
@@ -652,9 +665,11 @@ def _lower_bounds_ser(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
     sy = np.sin(yaws)
     r0 = np.empty(k)
     rm = np.empty(k)
+    rl = np.empty(k)
     for j in range(k):
         r0[j] = beta * _rot(x0[2], yaws[j])
         rm[j] = beta * _rot(yaws[j], xm[2])
+        rl[j] = beta * _rot2_lb(yaws[j], xm[2])
     for i in range(n):
         px = pts[i, 0]
         py = pts[i, 1]
@@ -687,7 +702,7 @@ def _lower_bounds_ser(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
             else:
                 dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
                 dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
-            vl = 1.0 + end_move + gamma * (dlb + rm[j])
+            vl = 1.0 + end_move + gamma * (dlb + rl[j])
             c0[i, j] = v0
             cu[i, j] = vu
             if use_p:
@@ -736,7 +751,7 @@ def _tlb_one(f: int, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, c0: n
     x = tx - (c * pts[i, 0] - s * pts[i, 1])
     y = ty - (s * pts[i, 0] + c * pts[i, 1])
     d = _annulus_two_leg(x, y, xm[0], xm[1], tx, ty, rmin, rmax)
-    vl = 1.0 + end_move + gamma * (d + beta * _rot(a, xm[2]))
+    vl = 1.0 + end_move + gamma * (d + beta * _rot2_lb(a, xm[2]))
     if use_p:
         p = pvals[i]
         return c0[f] + p * cu[f] + (1.0 - p) * vl

@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import os
+import re
 import sys
 from typing import Any
 
@@ -99,11 +100,23 @@ def _add_region_options(p: argparse.ArgumentParser, required: bool = False) -> N
                    help="analytic ring regions [m] instead of a map")
 
 
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+def _allow_negative_values(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Let values such as ``-1.5,0,0`` follow an option (argparse would take them for an
+    option; ``--start=-1.5,0,0`` works in any case)."""
+    p._negative_number_matcher = _NEGATIVE_VALUE  # type: ignore[attr-defined]
+    return p
+
+
 def add_subparsers(subparsers: Any) -> None:
     """Register ``plan``, ``prob`` and ``simulate`` on an argparse sub-parser action."""
-    p = subparsers.add_parser("plan", help="plan body key states for one or more TROIs",
-                              description="Plan the CAPM key states (x_b,k1, arm for k2, "
-                                          "x_b,k3, x_b,kmax) for TROIs in a row.")
+    p = subparsers.add_parser(
+        "plan", help="plan body key states for one or more TROIs",
+        description="Plan the CAPM key states (x_b,k1, arm for k2, x_b,k3, x_b,kmax) for "
+                    "TROIs in a row.")
+    _allow_negative_values(p)
     _add_region_options(p)
     p.add_argument("--start", required=True, metavar="x,y,yaw", help="start body pose")
     p.add_argument("--troi", action="append", metavar="x,y,r",
@@ -118,6 +131,7 @@ def add_subparsers(subparsers: Any) -> None:
 
     p = subparsers.add_parser("prob", help="p(x_b) that a body pose can flame the MPOI",
                               description="P[x_b in R_m(X_hat)] for a TROI (eq. 11-12).")
+    _allow_negative_values(p)
     _add_region_options(p)
     p.add_argument("--body", required=True, metavar="x,y,yaw", help="body pose")
     p.add_argument("--troi", required=True, metavar="x,y,r", help="TROI centre and radius")
@@ -127,6 +141,7 @@ def add_subparsers(subparsers: Any) -> None:
 
     p = subparsers.add_parser("simulate", help="the Table II study (paper V-A)",
                               description="Compare Alg. a, b and c on random TROIs.")
+    _allow_negative_values(p)
     p.add_argument("--n", type=int, default=1000, help="number of TROIs (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--regions", choices=("maps", "rings"), default="rings",

@@ -9,9 +9,10 @@ distance is ``|q_j . q_i| = |cos((yaw_j - yaw_i) / 2)|``.
   paper's formula taken literally).
 * ``c(x_i, x_j) = 1_move + gamma * d`` where ``1_move = 1`` when ``d > 0`` (eq. 9-10).
 
-The rotation term ``1 - |cos(theta/2)|`` is a concave, increasing function of the
-geodesic yaw difference ``theta`` in [0, pi], so it obeys the triangle inequality; the
-planners rely on that for their lower bounds.
+The rotation term ``g(theta) = 1 - cos(theta/2)`` of the geodesic yaw difference ``theta``
+in [0, pi] is increasing and *convex* (about ``theta^2 / 8`` for small turns), so, like the
+squared distance, it does **not** obey the triangle inequality: two half turns cost less
+than one whole turn. The planners' lower bounds use ``g(t1) + g(t2) >= 2 g(theta_12 / 2)``.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class CostModel:
         """d(x_i, x_j) for poses of shape (..., 3) (broadcast); returns shape (...)."""
         xi = np.asarray(xi, dtype=float)
         xj = np.asarray(xj, dtype=float)
-        t = np.hypot(xj[..., 0] - xi[..., 0], xj[..., 1] - xi[..., 1])
+        t = np.sqrt((xj[..., 0] - xi[..., 0]) ** 2 + (xj[..., 1] - xi[..., 1]) ** 2)
         if self.power == 2:
             t = t * t
         rot = 1.0 - np.abs(np.cos(0.5 * (xj[..., 2] - xi[..., 2])))

@@ -16,9 +16,10 @@ Evaluators
   MPOI distribution, a Vogel (golden-angle) spiral mapped through the exact inverse radial
   CDF: ``s_k = F^-1((k + 1/2) / n)``, ``theta_k = k * 2.39996...``. ``p`` is the fraction
   of nodes whose ``X_w + u_k`` is in R_m; the numba kernel runs ``prange`` over the poses.
-  With the default 4096 nodes its error against the exact value is below 0.003 (measured
-  on ring regions against :func:`ring_probability_exact` over 2000 configurations; see
-  ``tests/test_planning_expectation.py``).
+  With the default 4096 nodes its error against the exact value is below 0.003 for the
+  truncated model and 0.0045 for the untruncated one (measured maxima 0.0024 and 0.0031 on
+  ring regions against :func:`ring_probability_exact` over 2000 random configurations;
+  checked in ``tests/test_planning_expectation.py``).
 * Fast path for maps: the distribution is rotation invariant, so ``p`` depends only on the
   TROI centre in B: ``p = (F_m * K)(X_w in B)`` with ``K`` the distribution's mass per grid
   cell. :func:`map_probability_grid` computes that convolution once per (radius, model);
@@ -45,7 +46,8 @@ TRUNCATIONS = ("troi", "none")
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))  # [rad]
 _TAIL = 1e-9  # mass ignored beyond the cut radius of an untruncated Gaussian [-]
 FORCE_SERIAL = False  # set in worker processes: never launch parallel (OpenMP) kernels
-QUADRATURE_ERROR_BOUND = 0.003  # measured max |p_quad - p_exact| at 4096 nodes [-]
+QUADRATURE_ERROR_BOUND = 0.003  # max |p_quad - p_exact| at 4096 nodes, truncated model [-]
+QUADRATURE_ERROR_BOUND_NONE = 0.0045  # the same for the untruncated Gaussian [-]
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,8 @@ class MPOIModel:
             "sigma2_unit": "m^2",
             "truncation": "troi_disc" if self.truncation == "troi" else "none",
             "quadrature": {"kind": "vogel_spiral_equal_mass", "n_nodes": self.n_nodes,
-                           "max_abs_error": QUADRATURE_ERROR_BOUND},
+                           "max_abs_error": QUADRATURE_ERROR_BOUND if self.truncation == "troi"
+                           else QUADRATURE_ERROR_BOUND_NONE},
         }
 
 

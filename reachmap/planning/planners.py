@@ -38,7 +38,7 @@ from ..errors import ConfigError, InfeasibleProblem, InputError
 from . import _search as ks
 from .energy import CostModel
 from .expectation import MPOIModel, check_poses, check_troi, probability_reference
-from .regions import Regions, _check_point, candidates_rm, in_ro, in_rm
+from .regions import Regions, _check_point, candidates_rm, in_rm, in_ro
 
 Verifier = Callable[[np.ndarray, np.ndarray], bool]
 """``verify(body_pose (3,), mpoi_world (2,)) -> bool``: can the tool satisfy EPMC?"""
@@ -284,11 +284,10 @@ class _Planner:
 
     def _yaw_sets(self, a_first: float, a_end: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """(k1 yaws, x3 yaws, add the start yaw to the x3 yaws)."""
-        if self.regions.yaw_free:
-            if self.cost.beta == 0:
-                return np.array([a_first]), np.array([a_end]), False
-            y = np.unique(np.array([a_first, a_end]))
-            return y, np.array([a_end]), True
+        if self.regions.yaw_free and self.cost.beta == 0:
+            return np.array([a_first]), np.array([a_end]), False
+        # with beta > 0 the yaw term is convex (spreading a turn over moves is cheaper),
+        # so even yaw-free regions search the yaw grid
         y1 = np.unique(np.concatenate([self._yaws, [_wrap(a_first), _wrap(a_end)]]))
         y3 = np.unique(np.concatenate([self._yaws, [_wrap(a_end)]]))
         return y1, y3, True

@@ -1,0 +1,257 @@
+"""Planners: optimality against exhaustive search, feasibility, re-planning, sequences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from reachmap.errors import InfeasibleProblem, InputError
+from reachmap.maps import ReachMap, lookup, world_to_body
+from reachmap.planning import _geometry as geo
+from reachmap.planning.energy import CostModel
+from reachmap.planning.expectation import MPOIModel, probability_reference
+from reachmap.planning.planners import (
+    CapmPlanner,
+    DecoupledPlanner,
+    DeterministicPlanner,
+    Plan,
+)
+from reachmap.planning.regions import MapRegions, RingRegions
+from reachmap.planning.synthetic import synthetic_reach_map
+
+COST = CostModel()
+RINGS = RingRegions(0.45, 0.75, 0.25, 0.55)
+
+
+@pytest.fixture(scope="module")
+def small_map() -> ReachMap:
+    return synthetic_reach_map(0.02)
+
+
+# ------------------------------------------------------------ independent references
+def _lattice(center: np.ndarray, radius: float, h: float) -> np.ndarray:
+    g = np.arange(-radius, radius + 1e-9, h)
+    x, y = np.meshgrid(center[0] + g, center[1] + g, indexing="ij")
+    return np.column_stack([x.ravel(), y.ravel()])
+
+
+def _ring_sets(t: np.ndarray, yaw: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    pos = _lattice(t[:2], 0.8, h)
+    d = np.hypot(pos[:, 0] - t[0], pos[:, 1] - t[1])
+    x1 = pos[(d >= 0.45) & (d <= 0.75)]
+    x3 = pos[(d >= 0.25) & (d <= 0.55)]
+    add = lambda p: np.column_stack([p, np.full(len(p), yaw)])  # noqa: E731
+    return add(x1), add(x3)
+
+
+def _map_sets(m: ReachMap, t: np.ndarray, h: float,
+              yaws: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World lattice poses in R_o(t) and R_m(t), by the contract's lookup."""
+    pos = _lattice(t[:2], 1.35, h)
+    o, mm = m.observation, m.manipulation
+    k = o.layer_for_radius(float(t[2]))
+    x1, x3 = [], []
+    for a in yaws:
+        poses = np.column_stack([pos, np.full(len(pos), a)])
+        pb = world_to_body(poses, t[:2])
+        x1.append(poses[lookup(o.x, o.y, o.feasible[k], pb)])
+        x3.append(poses[lookup(mm.x, mm.y, mm.feasible, pb)])
+    return np.concatenate(x1), np.concatenate(x3)
+
+
+def _exhaustive_capm(x0: np.ndarray, xm: np.ndarray, x1: np.ndarray, p: np.ndarray,
+                     x3: np.ndarray, use_p: bool = True) -> float:
+    """min over x1 of c0 + p c_u + (1 - p) min_x3 c_l, brute force (Euclidean, beta = 0)."""
+    assert COST.metric == "euclidean" and COST.beta == 0
+    g2 = COST.gamma
+    c0 = COST.cost(x0, x1)
+    cu = COST.cost(x1, xm)
+    tail = COST.cost(x3, xm)
+    g = np.empty(len(x1))
+    for s in range(0, len(x1), 512):
+        blk = x1[s:s + 512, :2]
+        d = np.sqrt((blk[:, None, 0] - x3[None, :, 0]) ** 2
+                    + (blk[:, None, 1] - x3[None, :, 1]) ** 2)
+        g[s:s + 512] = (1.0 + g2 * d + tail[None, :]).min(axis=1)  # forced move: 1 + gamma d
+    e = c0 + p * cu + (1 - p) * g if use_p else c0 + g
+    return float(e.min())
+
+
+def _recompute(plan: Plan, spec: tuple, model: MPOIModel) -> float:
+    p = probability_reference(spec, plan.k1, plan.troi, model)[0]
+    cl = COST.cost(plan.k1, plan.k3, forced_move=True) + COST.cost(plan.k3, plan.kmax)
+    return float(COST.cost(plan.start, plan.k1) + p * COST.cost(plan.k1, plan.kmax)
+                 + (1 - p) * cl)
+
+
+PROBLEMS = [  # start, TROI, end
+    (np.array([-1.4, 0.2, 0.0]), np.array([0.0, 0.0, 0.25]), np.array([1.5, -0.4, 0.0])),
+    (np.array([-1.2, -1.0, 0.7]), np.array([0.1, 0.2, 0.22]), np.array([-0.9, 1.2, 2.0])),
+    (np.array([0.9, 0.9, -2.3]), np.array([0.0, 0.0, 0.29]), np.array([-1.8, 0.3, 3.1])),
+]
+
+
+# ------------------------------------------------------------------------- tests
+@pytest.mark.parametrize("start,troi,end", PROBLEMS)
+def test_capm_within_1pct_of_exhaustive_on_rings(start: np.ndarray, troi: np.ndarray,
+                                                 end: np.ndarray) -> None:
+    model = MPOIModel()
+    plan = CapmPlanner(RINGS).plan(start, troi, end)
+    x1, x3 = _ring_sets(troi, float(start[2]), 0.012)
+    p = probability_reference(RINGS.rm_spec(), x1, troi, model)
+    e_exh = _exhaustive_capm(start, end, x1, p, x3)
+    e_plan = _recompute(plan, RINGS.rm_spec(), model)
+    assert 0.45 - 1e-6 <= math.dist(plan.k1[:2], troi[:2]) <= 0.75 + 1e-6
+    assert 0.25 - 1e-6 <= math.dist(plan.k3[:2], troi[:2]) <= 0.55 + 1e-6
+    assert e_plan <= 1.01 * e_exh
+    assert plan.expected_energy == pytest.approx(e_plan, rel=0.005)
+    assert 0.0 < plan.p < 1.0
+
+
+@pytest.mark.parametrize("start,troi,end", PROBLEMS[:2])
+def test_capm_within_1pct_of_exhaustive_on_a_map(small_map: ReachMap, start: np.ndarray,
+                                                 troi: np.ndarray, end: np.ndarray) -> None:
+    model = MPOIModel()
+    reg = MapRegions(small_map)
+    plan = CapmPlanner(reg).plan(start, troi, end)
+    yaws = np.deg2rad(np.arange(-180, 180, 30.0))
+    x1, x3 = _map_sets(small_map, troi, 0.02, yaws)
+    x3 = np.unique(np.round(x3[:, :2], 9), axis=0)  # beta = 0: yaw-free cost, any yaw works
+    x3 = np.column_stack([x3, np.zeros(len(x3))])
+    p = probability_reference(reg.rm_spec(), x1, troi, model)
+    e_exh = _exhaustive_capm(start, end, x1, p, x3)
+    o, mm = small_map.observation, small_map.manipulation
+    k = o.layer_for_radius(float(troi[2]))
+    assert lookup(o.x, o.y, o.feasible[k], world_to_body(plan.k1, troi[:2])[None])[0]
+    assert lookup(mm.x, mm.y, mm.feasible, world_to_body(plan.k3, troi[:2])[None])[0]
+    e_plan = _recompute(plan, reg.rm_spec(), model)
+    assert e_plan <= 1.01 * e_exh
+    assert plan.expected_energy == pytest.approx(e_plan, rel=0.005)
+    assert plan.k2_q is not None and plan.k3_q is not None
+
+
+def test_decoupled_and_deterministic_within_1pct_of_exhaustive() -> None:
+    start, troi, end = PROBLEMS[1]
+    x1, x3 = _ring_sets(troi, float(start[2]), 0.01)
+    b = DecoupledPlanner(RINGS).plan(start, troi, end)
+    e_b = (COST.cost(start, b.k1) + COST.cost(b.k1, b.k3, forced_move=True)
+           + COST.cost(b.k3, end))
+    assert e_b <= 1.01 * _exhaustive_capm(start, end, x1, np.zeros(len(x1)), x3, use_p=False)
+    a = DeterministicPlanner(RINGS).plan(start, troi, end)
+    e_a = COST.cost(start, a.k1) + COST.cost(a.k1, end)
+    assert e_a <= 1.01 * float((COST.cost(start, x3) + COST.cost(x3, end)).min())
+    assert 0.25 - 1e-6 <= math.dist(a.k1[:2], troi[:2]) <= 0.55 + 1e-6
+    # ordering of the planned objectives (same instance): a <= c <= b
+    c = CapmPlanner(RINGS).plan(start, troi, end)
+    assert a.expected_energy <= c.expected_energy <= b.objective + 1e-9
+
+
+def test_deterministic_stops_at_the_first_reachable_point() -> None:
+    """Ties along a straight path go to the cheapest first move (Alg. a, V-A)."""
+    start, end = np.array([-2.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0])
+    a = DeterministicPlanner(RINGS).plan(start, [0, 0, 0.25], end)
+    assert a.k1[0] == pytest.approx(-0.55, abs=0.01) and abs(a.k1[1]) < 0.01
+
+
+def test_replan_in_place_and_reposition() -> None:
+    start, troi, end = PROBLEMS[0]
+    pl = CapmPlanner(RINGS)
+    plan = pl.plan(start, troi, end)
+    rng = np.random.default_rng(0)
+    seen = set()
+    for m in MPOIModel().sample(rng, troi[:2], troi[2], 40):
+        run = pl.replan(plan, m)
+        inside = 0.25 <= math.dist(plan.k1[:2], m) <= 0.55
+        assert run.in_place == inside
+        assert 0.25 - 1e-6 <= math.dist(run.flame_pose[:2], m) <= 0.55 + 1e-6
+        if inside:
+            assert run.energy == pytest.approx(plan.c0 + float(COST.cost(plan.k1, end)))
+        else:
+            cl = COST.cost(plan.k1, run.flame_pose, forced_move=True) + COST.cost(
+                run.flame_pose, end)
+            assert run.energy == pytest.approx(plan.c0 + float(cl))
+            _, x3 = _ring_sets(np.array([*m, 0.2]), 0.0, 0.01)
+            best = (COST.cost(plan.k1, x3, forced_move=True) + COST.cost(x3, end)).min()
+            assert run.energy_after_k1 <= 1.01 * best
+        seen.add(inside)
+    assert seen == {True, False}
+
+
+def test_replan_tries_the_next_candidate_when_the_verifier_rejects() -> None:
+    start, troi, end = PROBLEMS[0]
+    pl = CapmPlanner(RINGS)
+    plan = pl.plan(start, troi, end)
+    m = np.array(plan.k1[:2]) + 0.9 * (troi[:2] - plan.k1[:2]) / math.dist(plan.k1[:2],
+                                                                           troi[:2]) * 2.2
+    first = pl.replan(plan, m)
+    assert not first.in_place
+    banned = first.flame_pose.copy()
+
+    def verify(pose: np.ndarray, mpoi: np.ndarray) -> bool:
+        return math.dist(pose[:2], banned[:2]) > 0.05 and 0.25 <= math.dist(pose[:2],
+                                                                          mpoi) <= 0.55
+
+    run = pl.replan(plan, m, verify=verify)
+    assert run.verified and run.n_rejected >= 1
+    assert verify(run.flame_pose, m)
+    assert run.energy >= first.energy - 1e-9
+
+
+def test_sequence_kmax_midpoints_and_yaw() -> None:
+    trois = np.array([[0.0, 0.0, 0.25], [2.0, 1.0, 0.22], [3.0, -1.0, 0.3]])
+    start, end = np.array([-1.5, 0.0, 0.0]), np.array([4.5, -1.0, 0.5])
+    plans = CapmPlanner(RINGS).plan_sequence(start, trois, end)
+    assert len(plans) == 3
+    assert np.allclose(plans[0].kmax, [1.0, 0.5, math.atan2(1.0, 2.0)])
+    assert np.allclose(plans[1].kmax, [2.5, 0.0, math.atan2(-2.0, 1.0)])
+    assert np.allclose(plans[2].kmax, end)
+    assert np.allclose(plans[1].start, plans[0].kmax)
+    assert np.allclose(plans[2].start, plans[1].kmax)
+
+
+def test_json_contract(small_map: ReachMap) -> None:
+    plan = CapmPlanner(MapRegions(small_map)).plan(*PROBLEMS[0])
+    d = plan.to_json_dict()
+    assert set(d) >= {"p", "expected_energy", "cost_model", "mpoi_model", "key_states"}
+    assert set(d["cost_model"]) >= {"gamma", "beta", "metric"}
+    ks = d["key_states"]
+    assert set(ks) >= {"k1", "k2_q", "k3", "k3_q", "kmax"}
+    for k in ("k1", "k3", "kmax"):
+        assert set(ks[k]) == {"x", "y", "yaw"}
+    assert len(ks["k2_q"]) == 6 and len(ks["k3_q"]) == 6
+    assert d["mpoi_model"]["truncation"] == "troi_disc"
+    ring = CapmPlanner(RINGS).plan(*PROBLEMS[0]).to_json_dict()
+    assert ring["key_states"]["k2_q"] is None
+
+
+def test_beta_and_squared_metric_plans_are_consistent() -> None:
+    """With beta > 0 (yaw search) and the squared metric the reported energy is honest."""
+    model = MPOIModel()
+    for cost in (CostModel(beta=0.5), CostModel(metric="squared", beta=0.3)):
+        global COST
+        saved, COST = COST, cost
+        try:
+            plan = CapmPlanner(RINGS, cost=cost).plan(*PROBLEMS[1])
+            assert plan.expected_energy == pytest.approx(_recompute(plan, RINGS.rm_spec(),
+                                                                    model), rel=0.005)
+        finally:
+            COST = saved
+
+
+def test_infeasible_and_bad_input(small_map: ReachMap) -> None:
+    o = small_map.observation
+    empty = ReachMap(**{**small_map.__dict__, "observation": type(o)(
+        x=o.x, y=o.y, r=o.r, feasible=np.zeros_like(o.feasible), q=o.q, quality=o.quality)})
+    with pytest.raises(InfeasibleProblem) as ei:
+        CapmPlanner(MapRegions(empty)).plan(*PROBLEMS[0])
+    assert ei.value.constraint == "R_o"
+    pl = CapmPlanner(MapRegions(small_map))
+    with pytest.raises(InputError):
+        pl.plan(PROBLEMS[0][0], [0, 0, 0.5], PROBLEMS[0][2])
+    with pytest.raises(InputError):
+        pl.plan([0, float("inf"), 0], [0, 0, 0.25], PROBLEMS[0][2])
+    p = pl.probability(np.array([[-0.8, 0.0, 0.0]]), [0, 0, 0.25])
+    assert 0 < p[0] < 1
+    assert geo.member(pl.regions.rm_spec(), np.array([-0.8, 0, 0]), np.zeros(2))[0]

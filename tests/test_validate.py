@@ -1,0 +1,307 @@
+"""The map validator (reachmap.validate) must be able to fail: corrupted witnesses, edited
+thresholds and planted false negatives are detected, and nothing is invented."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from reachmap import nsv
+from reachmap import validate as V
+from reachmap.cli import main
+from reachmap.errors import MapFormatError
+from reachmap.mapio import robot_sha256, save_map
+from reachmap.maps import ReachMap
+
+# ------------------------------------------------------------------------- helpers
+
+
+def with_layers(m: ReachMap, *, mf=None, mq=None, mqual=None, of=None, oq=None,
+                oqual=None, **kw) -> ReachMap:
+    """A copy of ``m`` with replaced arrays (and other ReachMap fields in ``kw``)."""
+    mm = dataclasses.replace(
+        m.manipulation,
+        feasible=m.manipulation.feasible if mf is None else mf,
+        q=m.manipulation.q if mq is None else mq,
+        quality=m.manipulation.quality if mqual is None else mqual)
+    om = dataclasses.replace(
+        m.observation,
+        feasible=m.observation.feasible if of is None else of,
+        q=m.observation.q if oq is None else oq,
+        quality=m.observation.quality if oqual is None else oqual)
+    return dataclasses.replace(m, manipulation=mm, observation=om, **kw)
+
+
+def with_toml(m: ReachMap, **task: float) -> ReachMap:
+    """A copy of ``m`` whose stored TOML has other [task] values (hash updated)."""
+    t = m.toml_text
+    for k, v in task.items():
+        t, n = re.subn(rf"(?m)^{k}\s*=.*$", f"{k} = {v!r}", t)
+        assert n == 1, k
+    return dataclasses.replace(m, toml_text=t, robot_sha256=robot_sha256(m.urdf_text, t))
+
+
+def interior(feasible: np.ndarray) -> np.ndarray:
+    """Feasible cells whose 8 neighbours are all feasible, (n, 2) sorted."""
+    f = np.pad(feasible, 1)
+    nx, ny = feasible.shape
+    ok = feasible.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            ok &= f[1 + di:1 + di + nx, 1 + dj:1 + dj + ny]
+    return np.argwhere(ok)
+
+
+def ring(feasible: np.ndarray) -> np.ndarray:
+    """Feasible cells with an infeasible 8-neighbour, bool like ``feasible``."""
+    f = np.pad(feasible, 1)
+    nx, ny = feasible.shape
+    allf = np.ones_like(feasible)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            allf &= f[1 + di:1 + di + nx, 1 + dj:1 + dj + ny]
+    return feasible & ~allf
+
+
+def failed_cells(rep: V.WitnessReport) -> dict[tuple, tuple[str, ...]]:
+    return {(f.map, tuple(f.cell)): f.checks
+            for f in rep.manipulation.failures + rep.observation.failures}
+
+
+@pytest.fixture(scope="module")
+def clean_report(small_map):
+    return V.recheck_witnesses(small_map, dense_ring=128)
+
+
+# ------------------------------------------------------------------ witness re-check
+
+
+def test_wilson_interval_known_values():
+    lo, hi = V.wilson_interval(0, 400)
+    assert lo == 0.0 and hi == pytest.approx(3.8415 / 403.8415, rel=1e-4)  # < 1 %
+    lo, hi = V.wilson_interval(5, 100)
+    assert (lo, hi) == pytest.approx((0.02154, 0.11175), abs=1e-4)
+    assert V.wilson_interval(7, 7)[1] == 1.0 and V.wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_every_witness_of_a_real_map_passes(small_map, clean_report):
+    rep = clean_report
+    assert rep.ok, [f.describe() for f in rep.manipulation.failures + rep.observation.failures]
+    assert rep.manipulation.checked == int(small_map.manipulation.feasible.sum()) > 100
+    assert rep.observation.checked == int(small_map.observation.feasible.sum()) > 100
+    assert rep.collision_checked is small_map.collision_checked is True
+    w = rep.manipulation.worst
+    assert w["joint_limit"]["value"] >= 0 and w["distance_band"]["value"] >= 0
+    assert w["pointing"]["value"] >= 0
+    w = rep.observation.worst
+    assert w["coverage"]["value"] >= 0 and w["area_ratio"]["value"] >= 0
+    assert w["xcheck_area_rel"]["value"] < 5e-3  # sampled projection agrees with eq. 3
+    assert 0 <= rep.observation.occluded_dense <= rep.observation.passed
+    json.dumps(rep.to_dict())
+
+
+def test_corrupted_witnesses_are_reported(small_map, spot):
+    """Six planted faults, each found, with the right check, and nothing else."""
+    mm, om = small_map.manipulation, small_map.observation
+    cm = [tuple(c) for c in interior(mm.feasible)]
+    co = [tuple(c) for c in np.argwhere(om.feasible[0])]
+    a, b, c, d = cm[0], cm[len(cm) // 3], cm[len(cm) // 2], cm[-1]
+    e, f = co[len(co) // 4], co[3 * len(co) // 4]
+    mq, oq = mm.q.copy(), om.q.copy()
+    mq[a][0] += 0.5  # base yaw: the torch now points 0.2 m beside the weed
+    mq[b][1] = spot.chain.upper[1] + 0.01  # joint 2 beyond its limit
+    mq[c][:] = np.nan  # not finite
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(spot.chain.lower, spot.chain.upper, size=(400, spot.nq))
+    mq[d] = Q[np.argmax(spot.collides(Q))]  # an arm in collision
+    assert spot.collides(mq[d][None])[0]
+    oq[(0,) + e][0] += 0.5  # the camera looks away from the TROI
+    far = max(co, key=lambda g: (g[0] - f[0]) ** 2 + (g[1] - f[1]) ** 2)
+    oq[(0,) + f] = om.q[(0,) + far]  # another cell's view, about 1 m away
+    rep = V.recheck_witnesses(with_layers(small_map, mq=mq, oq=oq))
+    got = failed_cells(rep)
+    assert set(got) == {("R_m", a), ("R_m", b), ("R_m", c), ("R_m", d), ("R_o", (0,) + e),
+                        ("R_o", (0,) + f)}, got
+    assert {"epmc_distance", "epmc_pointing"} & set(got[("R_m", a)])
+    assert "joint_limits" in got[("R_m", b)]
+    assert got[("R_m", c)] == ("finite",)
+    assert "collision" in got[("R_m", d)]
+    assert {"nsv_coverage", "nsv_area_ratio"} & set(got[("R_o", (0,) + e)])
+    assert "nsv_coverage" in got[("R_o", (0,) + f)]
+    assert not rep.ok and rep.manipulation.failed == 4 and rep.observation.failed == 2
+    assert rep.manipulation.failed_by_check["finite"] == 1
+
+
+def _tip_distances_and_angles(spot, m):
+    """Reference values through robot.frame_pose (Pinocchio), not through validate."""
+    mm = m.manipulation
+    cells = np.argwhere(mm.feasible)
+    d, a = [], []
+    for i, j in cells:
+        T = spot.frame_pose(mm.q[i, j], spot.tool)
+        ax = T[:3, :3] @ spot.tool_axis
+        v = np.array([mm.x[i], mm.y[j], 0.0]) - T[:3, 3]
+        d.append(np.linalg.norm(v))
+        a.append(math.degrees(math.atan2(np.linalg.norm(np.cross(ax, v)), ax @ v)))
+    return [tuple(c) for c in cells], np.array(d), np.array(a)
+
+
+def test_thresholds_come_from_the_maps_own_toml_and_are_sharp(small_map, spot):
+    """Tighten eps_max / the pointing tolerance / delta in the *stored* TOML to just below
+    the extreme witness: exactly the witnesses beyond the new threshold fail."""
+    cells, dist, ang = _tip_distances_and_angles(spot, small_map)
+    om = small_map.observation
+    ocells = [tuple(c) for c in np.argwhere(om.feasible)]
+    ratio = np.array([nsv.area_ratio(spot.frame_pose(om.q[c], spot.camera),
+                                     spot.config.camera, (om.x[c[1]], om.y[c[2]]),
+                                     float(om.r[c[0]])) for c in ocells])
+    eps_max = float(np.sort(dist)[-2]) - 1e-7  # the two farthest tips now too far
+    tol = float(np.sort(ang)[-1]) - 1e-5  # the worst-pointing witness now off target
+    delta = float(np.sort(ratio)[1]) + 1e-9  # the two smallest images now too small
+    m2 = with_toml(small_map, eps_max=eps_max, pointing_tol_deg=tol, delta=delta)
+    rep = V.recheck_witnesses(m2, collisions=False)
+    got = failed_cells(rep)
+    want_d = {c for c, x in zip(cells, dist, strict=True) if x > eps_max}
+    want_a = {c for c, x in zip(cells, ang, strict=True) if x > tol}
+    want_r = {c for c, x in zip(ocells, ratio, strict=True) if x < delta}
+    assert len(want_d) >= 2 and len(want_a) >= 1 and len(want_r) >= 2
+    assert len(want_d) < 5 and len(want_a) < 5 and len(want_r) < 5  # sharp, not wholesale
+    assert {c for (mp, c), ch in got.items() if "epmc_distance" in ch} == want_d
+    assert {c for (mp, c), ch in got.items() if "epmc_pointing" in ch} == want_a
+    assert {c for (mp, c), ch in got.items() if mp == "R_o"} == want_r
+    # config_json still records the thresholds used at build time: a provenance problem
+    assert any("config_json task.eps_max" in p for p in rep.provenance)
+
+
+def test_provenance_and_unusable_maps(small_map):
+    bad = dataclasses.replace(small_map, robot_sha256="0" * 64)
+    rep = V.recheck_witnesses(with_layers(bad, of=np.zeros_like(small_map.observation.feasible),
+                                          oq=np.full_like(small_map.observation.q, np.nan)),
+                              collisions=False)
+    assert not rep.ok and any("robot_sha256" in p for p in rep.provenance)
+    names = ("joint1", "joint2", "joint3", "joint4", "joint5", "nope")
+    with pytest.raises(MapFormatError, match="nope"):
+        V.recheck_witnesses(dataclasses.replace(small_map, joint_names=names))
+
+
+# ------------------------------------------------------------ false-negative estimate
+
+
+def _cleared(m: ReachMap) -> tuple[ReachMap, np.ndarray, np.ndarray]:
+    """Clear the whole feasible border ring of R_m and of every R_o layer."""
+    mm, om = m.manipulation, m.observation
+    rm = ring(mm.feasible)
+    ro = np.stack([ring(f) for f in om.feasible])
+    m2 = with_layers(m, mf=mm.feasible & ~rm, mq=np.where(rm[..., None], np.nan, mm.q),
+                     mqual=np.where(rm, np.nan, mm.quality), of=om.feasible & ~ro,
+                     oq=np.where(ro[..., None], np.nan, om.q),
+                     oqual=np.where(ro, np.nan, om.quality))
+    return m2, rm, ro
+
+
+def test_planted_false_negatives_are_found(small_map):
+    """After clearing every border cell, every candidate is a planted false negative (its
+    builder witness passes the re-check): the estimator must report a high rate."""
+    m2, rm, ro = _cleared(small_map)
+    rep = V.estimate_false_negatives(m2, samples=12, seed=3, restarts=8)
+    for res, planted in ((rep.manipulation, rm), (rep.observation, ro)):
+        assert res.sampled == 12
+        assert all(planted[c] for c in res.sampled_cells)  # candidates = planted cells
+        assert set(res.found_cells) <= set(res.sampled_cells)
+        assert res.found >= 10, res.describe()
+        assert res.ci95[0] > 0.5
+    assert len({c[0] for c in rep.observation.sampled_cells}) == 2  # spread over layers
+
+
+def test_found_configuration_passes_the_recheck(small_map):
+    m2, rm, _ = _cleared(small_map)
+    cell = tuple(np.argwhere(rm)[len(np.argwhere(rm)) // 2])
+    q = V.find_witness(m2, "R_m", cell, restarts=16, seed=0)
+    assert q is not None
+    mf = m2.manipulation.feasible.copy()
+    mq = m2.manipulation.q.copy()
+    mqual = m2.manipulation.quality.copy()
+    mf[cell], mq[cell], mqual[cell] = True, q, 0.0
+    rep = V.recheck_witnesses(with_layers(m2, mf=mf, mq=mq, mqual=mqual,
+                                          of=np.zeros_like(m2.observation.feasible),
+                                          oq=np.full_like(m2.observation.q, np.nan)))
+    assert rep.ok and rep.manipulation.checked == int(mf.sum())
+
+
+def test_no_false_negative_is_invented(small_map):
+    """A fake feasible island in the unreachable grid corner: its neighbours are
+    candidates, none is reachable, and the search must find nothing."""
+    mm, om = small_map.manipulation, small_map.observation
+    mf = np.zeros_like(mm.feasible)
+    mf[2:4, 2:4] = True
+    some = mm.q[tuple(np.argwhere(mm.feasible)[0])]
+    mq = np.where(mf[..., None], some, np.nan)
+    of = np.zeros_like(om.feasible)
+    of[:, 2:4, 2:4] = True
+    osome = om.q[tuple(np.argwhere(om.feasible)[0])]
+    oq = np.where(of[..., None], osome, np.nan)
+    fake = with_layers(small_map, mf=mf, mq=mq, mqual=np.where(mf, 0.0, np.nan), of=of, oq=oq,
+                       oqual=np.where(of, 0.0, np.nan))
+    rep = V.estimate_false_negatives(fake, samples=6, seed=1, restarts=4)
+    assert rep.manipulation.sampled == 6 and rep.observation.sampled == 6
+    assert rep.manipulation.found == 0 and rep.observation.found == 0
+    assert rep.manipulation.candidates == 12  # the ring around a 2 x 2 island
+    assert not V.recheck_witnesses(fake, collisions=False).ok  # and the island is caught
+
+
+def test_search_power_on_hidden_border_cells(small_map):
+    rep = V.estimate_search_power(small_map, samples=8, seed=0, restarts=8)
+    assert rep.manipulation.found >= 6 and rep.observation.found >= 6, rep.to_dict()
+
+
+def test_bad_arguments(small_map):
+    from reachmap.errors import InputError
+
+    with pytest.raises(InputError):
+        V.estimate_false_negatives(small_map, samples=-1)
+    with pytest.raises(InputError):
+        V.estimate_false_negatives(small_map, samples=2, restarts=0)
+    with pytest.raises(ValueError):
+        V.find_witness(small_map, "R_x", (0, 0))
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_validate_good_map(small_map_file, capsys):
+    assert main(["validate", str(small_map_file), "--samples", "3", "--restarts", "2"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"witnesses R_m: (\d+)/\1 pass", out)
+    assert re.search(r"witnesses R_o: (\d+)/\1 pass", out)
+    assert out.count("Wilson CI") == 2
+
+
+def test_cli_validate_fails_on_a_bad_witness(small_map, tmp_path, capsys):
+    mm = small_map.manipulation
+    cell = tuple(int(v) for v in interior(mm.feasible)[0])
+    mq = mm.q.copy()
+    mq[cell][0] += 0.5
+    p = save_map(with_layers(small_map, mq=mq), tmp_path / "bad.h5")
+    assert main(["validate", str(p), "--samples", "0", "--json"]) == 1
+    cap = capsys.readouterr()
+    rep = json.loads(cap.out)
+    assert rep["witnesses"]["ok"] is False and rep["false_negatives"] is None
+    assert rep["witnesses"]["manipulation"]["failed"] == 1
+    last = cap.err.strip().splitlines()
+    assert len(last) == 1 and f"R_m cell {cell}" in last[0]
+
+
+def test_cli_validate_bad_input(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "missing.h5")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.h5" in err[0]
+    for bad in (["--samples", "-1"], ["--restarts", "0"], ["--seed", "x"]):
+        with pytest.raises(SystemExit) as ex:
+            main(["validate", "m.h5", *bad])
+        assert ex.value.code == 2
+        assert bad[0] in capsys.readouterr().err.strip().splitlines()[-1]
