@@ -87,6 +87,7 @@ class _Layer:
     quality: np.ndarray  # (nx, ny)
     solves: int = 0
     seconds: float = 0.0
+    seconds_closure: float = 0.0
 
 
 @nb.njit(cache=True, parallel=True)
@@ -141,6 +142,8 @@ class _Flood:
         self.layer = _Layer(np.zeros(shape, bool), np.full(shape + (nq,), np.nan),
                             np.full(shape, -np.inf))
         self.seen = np.zeros(shape, np.int64)  # feasible-neighbour count at the last attempt
+        self.extra_done = np.zeros(shape, bool)  # the fixed extra seeds were tried already
+        self.closed = np.zeros(shape, bool)  # the closure pool was tried already
 
     def attempt(self, cells: np.ndarray, seeds: np.ndarray) -> np.ndarray:
         """Solve cells from seeds; keep improvements. Returns the newly feasible mask (m,)."""
@@ -202,10 +205,19 @@ class _Flood:
         ``strong(cells, seeds)`` is a slower, more thorough solver (more iterations);
         ``pool`` (k, nq) are restart configurations tried on every border cell.
         """
+        t0 = time.perf_counter()
+        try:
+            self._close(strong, pool, progress, rounds)
+        finally:
+            self.layer.seconds_closure += time.perf_counter() - t0
+
+    def _close(self, strong, pool, progress, rounds) -> None:
         for _ in range(rounds):
             cells = self.border()
+            cells = cells[~self.closed[cells[:, 0], cells[:, 1]]]
             if len(cells) == 0 or len(pool) == 0:
                 return
+            self.closed[cells[:, 0], cells[:, 1]] = True
             seeds = np.concatenate([self.neighbour_seeds(cells),
                                     np.broadcast_to(pool, (len(cells),) + pool.shape)], axis=1)
             solve, self.solve = self.solve, strong or self.solve
@@ -226,10 +238,15 @@ class _Flood:
             if len(cells) == 0:
                 return
             self.seen[front] = cnt[front]
-            seeds = self.neighbour_seeds(cells)
+            self.attempt(cells, self.neighbour_seeds(cells))
             if self.extra is not None:
-                seeds = np.concatenate([seeds, self.extra(cells)], axis=1)
-            self.attempt(cells, seeds)
+                # the extra seeds of a cell never change: try them once, only where the
+                # neighbours' witnesses failed
+                i, j = cells[:, 0], cells[:, 1]
+                rest = cells[~self.layer.feasible[i, j] & ~self.extra_done[i, j]]
+                self.extra_done[rest[:, 0], rest[:, 1]] = True
+                if len(rest):
+                    self.attempt(rest, self.extra(rest))
             if progress is not None:
                 progress(int(self.layer.feasible.sum()))
 
@@ -502,6 +519,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         "seconds_total": time.perf_counter() - t_start,
         "seconds_manipulation": lay_m.seconds,
         "seconds_observation": [lay.seconds for lay in layers_o],
+        "seconds_closure_manipulation": lay_m.seconds_closure,
+        "seconds_closure_observation": [lay.seconds_closure for lay in layers_o],
         "solves_manipulation": lay_m.solves,
         "solves_observation": [lay.solves for lay in layers_o],
         "forward_samples": int(len(Q)),

@@ -72,11 +72,12 @@ def _new_figure(figsize: tuple[float, float]) -> Figure:
     return Figure(figsize=figsize, dpi=FIG_DPI, layout="constrained")
 
 
-def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: float = FIG_DPI) -> Path:
-    """Save ``fig`` as PNG, PDF or SVG (by the suffix of ``path``); returns the path.
+def check_output_path(path: str | os.PathLike[str]) -> Path:
+    """Check that a figure can be written to ``path`` (before any long computation).
 
     Raises:
-        InputError: Unsupported suffix, or the folder cannot be created or written.
+        InputError: Unsupported suffix (not .png, .pdf, .svg), a directory, or a folder
+            that cannot be created or written.
     """
     p = Path(path)
     if p.suffix.lower() not in SAVE_FORMATS:
@@ -90,6 +91,16 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: float = FIG_DPI)
         raise InputError(f"cannot create output folder {d}: {err.strerror or err}") from err
     if not os.access(d, os.W_OK | os.X_OK):
         raise InputError(f"output folder {d} is not writable")
+    return p
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: float = FIG_DPI) -> Path:
+    """Save ``fig`` as PNG, PDF or SVG (by the suffix of ``path``); returns the path.
+
+    Raises:
+        InputError: See :func:`check_output_path`, or the file cannot be written.
+    """
+    p = check_output_path(path)
     try:
         fig.savefig(p, dpi=dpi)
     except OSError as err:
@@ -678,11 +689,12 @@ PROBLEM_TYPE_VARIANTS: dict[str, Variant] = {
     "III": Variant("near-sighted wide-angle camera fx = fy = 600 px, pitched 60° down from a "
                    "1.5 m torch", camera={"fx": 600.0, "fy": 600.0},
                    torch={"length": 1.5, "camera_pitch_deg": 60.0}),
-    "IV": Variant("the default robot, MPOI 1.9 m ahead of the TROI centre (stale prescan)",
-                  mpoi_offset=(1.9, 0.0)),
+    "IV": Variant("the default robot, MPOI 2.5 m ahead of the TROI centre (stale prescan)",
+                  mpoi_offset=(2.5, 0.0)),
 }
 """Parameter sets of the built-in ``spot_z1`` for which the classifier reports Types I-IV
-(checked for r = 0.25 m on 3 and 4 cm grids by the tests and tools/make_figures.py)."""
+for r = 0.25 m (checked on 3, 4, 5 and 6 cm grids; notebooks/problem_types.ipynb, run by
+the tests, asserts it, and tools/make_figures.py refuses to draw a wrong label)."""
 
 
 def _toml_with(text: str, updates: dict[tuple[str, str], Any]) -> str:
@@ -1225,9 +1237,7 @@ def _load_map(path: str | None) -> ReachMap:
 
 
 def _cmd_plot(a: argparse.Namespace) -> int:
-    out = Path(a.out) if a.out else Path(f"{a.kind}.png")
-    if out.suffix.lower() not in SAVE_FORMATS:
-        raise InputError(f"output file {out} must end in {', '.join(SAVE_FORMATS)}")
+    out = check_output_path(a.out if a.out else f"{a.kind}.png")
     r = _positive(a.r, "--r")
     if a.n is not None and a.n < 1:
         raise InputError(f"--n must be >= 1, got {a.n}")

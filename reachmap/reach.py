@@ -81,3 +81,10 @@ class EpmcVerifier:
 def epmc_verifier(robot: RobotModel, reach_map: ReachMap | None = None, **kw) -> EpmcVerifier:
     """Convenience constructor of :class:`EpmcVerifier`."""
     return EpmcVerifier(robot, reach_map, **kw)
+
+
+def robot_model_from_map(m: ReachMap) -> RobotModel:
+    """The robot model a map was built from, rebuilt from its stored URDF and TOML texts."""
+    from .robots import robot_from_texts
+
+    return robot_from_texts(m.urdf_text, m.toml_text, where=f"map of {m.robot}")

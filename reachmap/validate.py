@@ -612,8 +612,13 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
             for c, hit in zip(cells, col, strict=True):
                 if hit:
                     v = verdicts[(name, c)]
+                    qp = ck.q_pin.copy()
+                    qp[ck.idx] = q[c]
+                    pairs = ck.robot.colliding_pairs(qp)[:2]
+                    what = "in collision (coal): " + (", ".join("/".join(p) for p in pairs)
+                                                      or "?")
                     verdicts[(name, c)] = _Verdict(v.failed + ("collision",), v.margins,
-                                                   v.detail + ", in collision")
+                                                   f"{v.detail}, {what}" if v.detail else what)
 
     for (name, cell), v in verdicts.items():
         stats = sm if name == "R_m" else so
@@ -1106,6 +1111,16 @@ def cmd_validate(a: argparse.Namespace) -> int:
     return 0
 
 
+class _One(argparse.Action):
+    """Store one value; refuse the ``[]`` that Python 3.11's argparse makes of ``--opt=--``."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        if isinstance(values, list):
+            raise argparse.ArgumentError(self, "expected one argument")
+        setattr(namespace, self.dest, values)
+
+
 def add_subparsers(sub: Any) -> None:
     """Register ``reachmap validate MAP [--samples N] [--seed S] [--restarts R] ...``."""
     from .cli import nonneg_int, positive_int
@@ -1118,12 +1133,12 @@ def add_subparsers(sub: Any) -> None:
                     "false-negative rate on infeasible cells next to feasible ones with an "
                     "independent scipy search. Exit 1 when any witness fails.")
     v.add_argument("map", help="map file (.h5)")
-    v.add_argument("--samples", type=nonneg_int, default=200,
+    v.add_argument("--samples", action=_One, type=nonneg_int, default=200,
                    help="border cells searched per map (0: skip the estimate)")
-    v.add_argument("--seed", type=nonneg_int, default=0, help="random seed")
-    v.add_argument("--restarts", type=positive_int, default=16,
+    v.add_argument("--seed", action=_One, type=nonneg_int, default=0, help="random seed")
+    v.add_argument("--restarts", action=_One, type=positive_int, default=16,
                    help="random restarts per searched cell")
-    v.add_argument("--power", type=nonneg_int, default=0,
+    v.add_argument("--power", action=_One, type=nonneg_int, default=0,
                    help="also measure the search's power on N hidden feasible border cells")
     v.add_argument("--json", action="store_true", help="print the report as JSON")
     v.add_argument("--force", action="store_true",

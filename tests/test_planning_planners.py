@@ -26,7 +26,7 @@ RINGS = RingRegions(0.45, 0.75, 0.25, 0.55)
 
 
 @pytest.fixture(scope="module")
-def small_map() -> ReachMap:
+def synth_map() -> ReachMap:
     return synthetic_reach_map(0.02)
 
 
@@ -111,18 +111,18 @@ def test_capm_within_1pct_of_exhaustive_on_rings(start: np.ndarray, troi: np.nda
 
 
 @pytest.mark.parametrize("start,troi,end", PROBLEMS[:2])
-def test_capm_within_1pct_of_exhaustive_on_a_map(small_map: ReachMap, start: np.ndarray,
+def test_capm_within_1pct_of_exhaustive_on_a_map(synth_map: ReachMap, start: np.ndarray,
                                                  troi: np.ndarray, end: np.ndarray) -> None:
     model = MPOIModel()
-    reg = MapRegions(small_map)
+    reg = MapRegions(synth_map)
     plan = CapmPlanner(reg).plan(start, troi, end)
     yaws = np.deg2rad(np.arange(-180, 180, 30.0))
-    x1, x3 = _map_sets(small_map, troi, 0.02, yaws)
+    x1, x3 = _map_sets(synth_map, troi, 0.02, yaws)
     x3 = np.unique(np.round(x3[:, :2], 9), axis=0)  # beta = 0: yaw-free cost, any yaw works
     x3 = np.column_stack([x3, np.zeros(len(x3))])
     p = probability_reference(reg.rm_spec(), x1, troi, model)
     e_exh = _exhaustive_capm(start, end, x1, p, x3)
-    o, mm = small_map.observation, small_map.manipulation
+    o, mm = synth_map.observation, synth_map.manipulation
     k = o.layer_for_radius(float(troi[2]))
     assert lookup(o.x, o.y, o.feasible[k], world_to_body(plan.k1, troi[:2])[None])[0]
     assert lookup(mm.x, mm.y, mm.feasible, world_to_body(plan.k3, troi[:2])[None])[0]
@@ -211,8 +211,8 @@ def test_sequence_kmax_midpoints_and_yaw() -> None:
     assert np.allclose(plans[2].start, plans[1].kmax)
 
 
-def test_json_contract(small_map: ReachMap) -> None:
-    plan = CapmPlanner(MapRegions(small_map)).plan(*PROBLEMS[0])
+def test_json_contract(synth_map: ReachMap) -> None:
+    plan = CapmPlanner(MapRegions(synth_map)).plan(*PROBLEMS[0])
     d = plan.to_json_dict()
     assert set(d) >= {"p", "expected_energy", "cost_model", "mpoi_model", "key_states"}
     assert set(d["cost_model"]) >= {"gamma", "beta", "metric"}
@@ -240,14 +240,14 @@ def test_beta_and_squared_metric_plans_are_consistent() -> None:
             COST = saved
 
 
-def test_infeasible_and_bad_input(small_map: ReachMap) -> None:
-    o = small_map.observation
-    empty = ReachMap(**{**small_map.__dict__, "observation": type(o)(
+def test_infeasible_and_bad_input(synth_map: ReachMap) -> None:
+    o = synth_map.observation
+    empty = ReachMap(**{**synth_map.__dict__, "observation": type(o)(
         x=o.x, y=o.y, r=o.r, feasible=np.zeros_like(o.feasible), q=o.q, quality=o.quality)})
     with pytest.raises(InfeasibleProblem) as ei:
         CapmPlanner(MapRegions(empty)).plan(*PROBLEMS[0])
     assert ei.value.constraint == "R_o"
-    pl = CapmPlanner(MapRegions(small_map))
+    pl = CapmPlanner(MapRegions(synth_map))
     with pytest.raises(InputError):
         pl.plan(PROBLEMS[0][0], [0, 0, 0.5], PROBLEMS[0][2])
     with pytest.raises(InputError):

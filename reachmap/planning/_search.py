@@ -3,12 +3,14 @@
 Notation: a *two-leg problem* is ``min_x c(S, x) + c(x, E)`` over body poses x in the
 region of a world target T (R_m(T)); the first leg may be a forced move (the lower-branch
 repositioning). Its minimisers lie on the boundary of the region or, when the straight
-segment S-E crosses the region, on that segment; the candidates enumerated are therefore
-(1) boundary positions of R_m x the yaw set (yaws visited in increasing lower bound,
-from an annulus ``enc = (cx, cy, r_in, r_out)`` in B that encloses R_m), (2) samples of the segment S-E inside the disc
-of radius rho_max around T x the yaw set, kept when they are members, (3) E itself and
-(4) optionally S itself, when members. Ties (values within ``tol``) go to the candidate with
-the cheaper first leg ("stop as soon as possible").
+segment S-E crosses the region, on that segment. The discrete search enumerates (1)
+boundary positions of R_m x the yaw set (yaws visited in increasing lower bound, from an
+annulus ``enc = (cx, cy, r_in, r_out)`` in B that encloses R_m), (2) samples of the segment
+S-E inside the disc of radius rho_max around T x the yaw set, kept when they are members,
+(3) E itself and (4) optionally S itself, when members. Ties (values within ``tol``) go to
+the candidate with the cheaper first leg ("stop as soon as possible"). With beta = 0 the
+fast path (:func:`fast_two_leg_batch`) takes the middle pose's yaw as continuous: the
+optimum over R_m's annulus in closed form, then a yaw that makes it a member.
 """
 
 from __future__ import annotations
@@ -183,7 +185,7 @@ def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: f
     d = lo + g * (hi - lo)
     fc = _circle_f(ax, ay, bx, by, tx, ty, rad, c)
     fd = _circle_f(ax, ay, bx, by, tx, ty, rad, d)
-    for _ in range(32):
+    for _ in range(20):
         if fc < fd:
             hi = d
             d = c

@@ -299,6 +299,28 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def example_plan_text(reach_map: Any) -> str:
+    """A short CAPM example on a map (used by ``reachmap demo``): one TROI 3 m ahead."""
+    from .planners import CapmPlanner, DecoupledPlanner, DeterministicPlanner
+
+    regions = MapRegions(reach_map)
+    r = float(reach_map.observation.r[len(reach_map.observation.r) // 2])
+    start, troi, end = np.array([0.0, 0.0, 0.0]), np.array([3.0, 0.0, r]), np.array(
+        [6.0, 0.0, 0.0])
+    lines = [f"Example: start (0, 0, 0), TROI (3, 0) r = {r:.2f} m, end (6, 0, 0); "
+             "Euclidean d, gamma = 2, MPOI ~ N(X_w, r_w I) truncated to the TROI"]
+    try:
+        for cls in (DeterministicPlanner, DecoupledPlanner, CapmPlanner):
+            pl = cls(regions).plan(start, troi, end)
+            k1 = pl.k1
+            lines.append(f"  {cls.__name__:<21} k1 = ({k1[0]:6.3f}, {k1[1]:6.3f}, "
+                         f"{k1[2]:6.3f})  p(k1) = {pl.p:.3f}  E[energy] = "
+                         f"{pl.expected_energy:.3f}")
+    except ReachmapError as err:
+        lines.append(f"  planning failed: {_one_line(err)}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Stand-alone entry point with just these three subcommands (for tests)."""
     parser = argparse.ArgumentParser(prog="reachmap")

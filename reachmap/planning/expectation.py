@@ -176,8 +176,8 @@ def _p_kernel(spec: tuple, poses: np.ndarray, tx: float, ty: float,
 
 @njit(cache=True)
 def _p_kernel_serial(spec: tuple, poses: np.ndarray, tx: float, ty: float,
-              nodes: np.ndarray) -> np.ndarray:
-    """Serial twin of :func:`_p_kernel` (small batches): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k)."""
+                     nodes: np.ndarray) -> np.ndarray:
+    """Serial twin of :func:`_p_kernel` for small batches."""
     n = poses.shape[0]
     m = nodes.shape[0]
     out = np.empty(n)
@@ -333,12 +333,18 @@ class ProbabilityGrid:
         fi = (pts[:, 0] - self.x0) / self.h
         fj = (pts[:, 1] - self.y0) / self.h
         ri, rj = np.rint(fi), np.rint(fj)
+        nx, ny = self.p.shape
+        if np.abs(fi - ri).max() < 1e-6 and np.abs(fj - rj).max() < 1e-6:  # lattice points
+            ii, jj = ri.astype(np.int64), rj.astype(np.int64)
+            ok = (ii >= 0) & (ii < nx) & (jj >= 0) & (jj < ny)
+            out = np.zeros(len(pts))
+            out[ok] = self.p[ii[ok], jj[ok]]
+            return out
         fi = np.where(np.abs(fi - ri) < 1e-6, ri, fi)
         fj = np.where(np.abs(fj - rj) < 1e-6, rj, fj)
         i0 = np.floor(fi).astype(np.int64)
         j0 = np.floor(fj).astype(np.int64)
         ti, tj = fi - i0, fj - j0
-        nx, ny = self.p.shape
         pp = np.pad(self.p, 1)  # zero ring so that edge neighbours read 0
 
         def g(i: np.ndarray, j: np.ndarray) -> np.ndarray:

@@ -52,9 +52,13 @@ class SearchConfig:
 
     Attributes:
         yaw_step_deg: Body yaw grid of the first pass (maps) [deg].
+        decoupled_yaw_step_deg: The same for Alg. b with beta = 0, whose objective does not
+            depend on the yaw (only membership does) [deg].
         fine_yaw_step_deg: Yaw step of the refinement pass (maps) [deg].
         coarse_stride: The first pass keeps one k1 target position per square of
-            ``coarse_stride`` resolutions; the refinement pass uses all of them [-].
+            ``coarse_stride`` resolutions (or more, to keep at most ``coarse_max_points``);
+            the refinement pass uses all of them [-].
+        coarse_max_points: Upper bound on the first pass's target positions [-].
         refine_radius: Radius of the refinement neighbourhood around the best k1 [m].
         segment_step: Spacing of the straight-segment samples, in region resolutions [-].
         tie_tol: Objective values closer than this are ties [energy units].
@@ -65,8 +69,10 @@ class SearchConfig:
     """
 
     yaw_step_deg: float = 10.0
+    decoupled_yaw_step_deg: float = 30.0
     fine_yaw_step_deg: float = 1.0
     coarse_stride: int = 3
+    coarse_max_points: int = 2000
     refine_radius: float = 0.10
     segment_step: float = 0.5
     tie_tol: float = 1e-3
@@ -75,17 +81,19 @@ class SearchConfig:
     max_verify: int = 256
 
     def __post_init__(self) -> None:
-        for k in ("yaw_step_deg", "fine_yaw_step_deg", "refine_radius", "segment_step",
+        for k in ("yaw_step_deg", "decoupled_yaw_step_deg", "fine_yaw_step_deg",
+                  "refine_radius", "segment_step",
                   "tie_tol", "gap_tol"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v < 0:
                 raise ConfigError(f"search: {k} must be a finite number >= 0, got {v!r}")
-        if not 0 < self.yaw_step_deg <= 180 or not 0 < self.fine_yaw_step_deg <= 180:
+        if not all(0 < v <= 180 for v in (self.yaw_step_deg, self.fine_yaw_step_deg,
+                                          self.decoupled_yaw_step_deg)):
             raise ConfigError("search: yaw steps must be in (0, 180] deg")
         if self.segment_step <= 0:
             raise ConfigError("search: segment_step must be > 0")
-        for k in ("chunk", "max_verify", "coarse_stride"):
+        for k in ("chunk", "max_verify", "coarse_stride", "coarse_max_points"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"search: {k} must be an integer >= 1, got {v!r}")
@@ -189,6 +197,21 @@ def _coarse_subset(pts: np.ndarray, cell: float) -> np.ndarray:
         if len(_SUBSETS) > 256:
             _SUBSETS.clear()
         _SUBSETS[key] = hit
+    return hit
+
+
+_POLAR: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _polar_of(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Radius [m] and angle [rad] of target positions (n, 2), cached per array."""
+    key = (id(pts), len(pts))
+    hit = _POLAR.get(key)
+    if hit is None:
+        hit = (np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0]))
+        if len(_POLAR) > 64:
+            _POLAR.clear()
+        _POLAR[key] = hit
     return hit
 
 
@@ -498,9 +521,14 @@ class _TwoStagePlanner(_Planner):
         dm = math.hypot(xm[0] - t[0], xm[1] - t[1])
         end_free = rmin - 1e-9 <= dm <= rmax + 1e-9
         y1, y3, add = self._yaw_sets(float(x0[2]), float(xm[2]))
+        if not self.use_p and self._fast and not reg.yaw_free:
+            y1 = np.unique(np.concatenate([_yaw_grid(self.search.decoupled_yaw_step_deg),
+                                           [_wrap(float(x0[2])), _wrap(float(xm[2]))]]))
         pv = self._pvals(pts, r) if self.use_p else np.zeros(len(pts))
         ctx = (pts, pv, t, x0, xm, y3, add, rmin, rmax, end_free)
-        sub = _coarse_subset(pts, self.search.coarse_stride * reg.resolution)
+        stride = max(self.search.coarse_stride,
+                     int(math.ceil(math.sqrt(len(pts) / self.search.coarse_max_points))))
+        sub = _coarse_subset(pts, stride * reg.resolution)
         ctx_c = (np.ascontiguousarray(pts[sub]), np.ascontiguousarray(pv[sub]), *ctx[2:])
         best = self._bnb(ctx_c, y1, None, math.inf)
         if best is None:
@@ -511,7 +539,8 @@ class _TwoStagePlanner(_Planner):
             if reg.yaw_free:
                 yf = y1
             else:
-                st = math.radians(self.search.yaw_step_deg)
+                st = math.radians(self.search.yaw_step_deg if self.use_p or not self._fast
+                                  else self.search.decoupled_yaw_step_deg)
                 nf = int(math.ceil(st / math.radians(self.search.fine_yaw_step_deg)))
                 yf = np.array([_wrap(a + st * k / nf) for k in range(-nf, nf + 1)])
             # target positions in B that can come within refine_radius of the best k1
@@ -519,14 +548,14 @@ class _TwoStagePlanner(_Planner):
             rel = t[:2] - best["k1"][:2]
             rho = float(np.hypot(*rel))
             fr = self.search.refine_radius
-            prad = np.hypot(pts[:, 0], pts[:, 1])
+            prad, pang = _polar_of(pts)
             keep = np.abs(prad - rho) <= fr + 1e-9
             if rho > fr:
                 c, s = math.cos(a), math.sin(a)
                 ang0 = math.atan2(-s * rel[0] + c * rel[1], c * rel[0] + s * rel[1])
                 span = float(np.max(np.abs(np.angle(np.exp(1j * (yf - a)))))) \
                     + math.asin(min(1.0, fr / rho)) + 1e-6
-                dang = np.abs(np.angle(np.exp(1j * (np.arctan2(pts[:, 1], pts[:, 0]) - ang0))))
+                dang = np.abs((pang - ang0 + math.pi) % (2 * math.pi) - math.pi)
                 keep &= dang <= span
             idx = np.nonzero(keep)[0]
             ctx_f = (np.ascontiguousarray(pts[idx]), np.ascontiguousarray(pv[idx]), *ctx[2:])
@@ -599,16 +628,8 @@ class _TwoStagePlanner(_Planner):
 
         # phase 1: the minimum (to within gap_tol)
         gap = max(self.search.gap_tol, 1e-12)
-        done = np.zeros(len(lb), dtype=bool)
-        first = np.array([int(np.argmin(lb))])
-        best_e = ub
-        if lb[first[0]] < ub - gap:
-            evaluate(first)
-            done[first] = True
-            best_e = min(ub, known[int(first[0])][0])
         tight = np.zeros(len(lb), dtype=bool)
         euclid = power == 1
-        step = 4
 
         def tighten(sel: np.ndarray) -> None:
             sel = sel[~tight[sel]]
@@ -618,20 +639,25 @@ class _TwoStagePlanner(_Planner):
                     xm, self.use_p, beta, gamma, rmin, rmax, end_free))
             tight[sel] = True
 
+        # a good first incumbent: tighten the 64 smallest bounds, evaluate the best of them
+        head = np.argpartition(lb, 64)[:64] if len(lb) > 64 else np.arange(len(lb))
+        tighten(head)
+        first = np.array([int(head[np.argmin(lb[head])])])
+        best_e = ub
+        if lb[first[0]] < ub - gap:
+            evaluate(first)
+            best_e = min(ub, known[int(first[0])][0])
+        cand = np.nonzero(lb < best_e - gap)[0]
+        tighten(cand)  # once, for every candidate that could still win
+        step = 4
         while True:
-            cand = np.nonzero((lb < best_e - gap) & ~done)[0]
+            cand = cand[lb[cand] < best_e - gap]
+            cand = np.array([k for k in cand if int(k) not in known], dtype=np.int64)
             if len(cand) == 0:
                 break
-            if len(cand) > 256:
-                cand = cand[np.argpartition(lb[cand], 64)[:64]]
-            head = cand[np.argsort(lb[cand], kind="stable")[:64]]
-            if not tight[head].all():  # tighten lazily, in increasing bound
-                tighten(head)
-                continue
-            take = head[:step]
+            take = cand[np.argsort(lb[cand], kind="stable")[:step]]
             step = min(4 * step, self.search.chunk)
             evaluate(take)
-            done[take] = True
             best_e = min(best_e, min(known[int(k)][0] for k in take))
         if not known or not math.isfinite(best_e):
             return None

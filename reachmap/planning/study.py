@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ReachmapError
 from .energy import CostModel
 from .expectation import MPOIModel
 from .planners import SearchConfig, Verifier, make_planner
@@ -115,44 +115,61 @@ def place(center: np.ndarray, length: float, theta_s: float,
     return start, end
 
 
-def ring_verifier(regions: RingRegions) -> Verifier:
-    """The geometric ring test rm_in <= |X_b - X| <= rm_out as a verifier."""
+class RingVerifier:
+    """The geometric ring test rm_in <= |X_b - X| <= rm_out as a verifier (picklable)."""
 
-    def verify(body_pose: np.ndarray, mpoi: np.ndarray) -> bool:
+    __name__ = "ring_geometry"
+
+    def __init__(self, regions: RingRegions) -> None:
+        self.rm_in, self.rm_out = regions.rm_in, regions.rm_out
+
+    def __call__(self, body_pose: np.ndarray, mpoi: np.ndarray) -> bool:
         d = math.hypot(body_pose[0] - mpoi[0], body_pose[1] - mpoi[1])
-        return regions.rm_in <= d <= regions.rm_out
+        return self.rm_in <= d <= self.rm_out
 
-    verify.__name__ = "ring_geometry"
-    return verify
+
+class GridMembershipVerifier:
+    """FALLBACK ONLY: R_m grid membership (nearest cell), not the arm's IK (picklable)."""
+
+    __name__ = "grid_membership_FALLBACK_not_IK"
+
+    def __init__(self, regions: Regions) -> None:
+        self.regions = regions
+
+    def __call__(self, body_pose: np.ndarray, mpoi: np.ndarray) -> bool:
+        return bool(in_rm(self.regions, body_pose, mpoi)[0])
+
+
+def ring_verifier(regions: RingRegions) -> Verifier:
+    """The geometric ring test as a verifier."""
+    return RingVerifier(regions)
 
 
 def grid_membership_verifier(regions: Regions) -> Verifier:
     """FALLBACK ONLY: R_m grid membership (nearest cell), not the arm's IK."""
-
-    def verify(body_pose: np.ndarray, mpoi: np.ndarray) -> bool:
-        return bool(in_rm(regions, body_pose, mpoi)[0])
-
-    verify.__name__ = "grid_membership_FALLBACK_not_IK"
-    return verify
+    return GridMembershipVerifier(regions)
 
 
 def default_verifier(regions: Regions) -> tuple[Verifier, str]:
-    """(verifier, label): ring geometry for rings; for maps the IK verifier when the lead's
-    ``reachmap.reach.epmc_verifier`` can be built for the map's robot, else the labelled
-    grid-membership fallback."""
+    """(verifier, label): the ring test for rings; for maps the arm's IK-based EPMC check
+    (``reachmap.reach.epmc_verifier`` on the robot the map was built from, seeded by the
+    map's witnesses); the grid-membership fallback only when that robot cannot be rebuilt
+    (for example the synthetic test map), labelled as such."""
     if isinstance(regions, RingRegions):
-        v = ring_verifier(regions)
-        return v, v.__name__
+        return ring_verifier(regions), RingVerifier.__name__
+    why = "not a map"
     if isinstance(regions, MapRegions):
-        try:  # the IK verifier is written elsewhere; use it when it exists
-            from ..reach import epmc_verifier, robot_model_from_map  # type: ignore
+        if not regions.map.urdf_text:
+            why = "the map carries no URDF"
+        else:
+            try:
+                from ..reach import epmc_verifier, robot_model_from_map
 
-            v = epmc_verifier(robot_model_from_map(regions.map))
-            return v, "epmc_ik"
-        except (ImportError, AttributeError):
-            pass
-    v = grid_membership_verifier(regions)
-    return v, v.__name__
+                robot = robot_model_from_map(regions.map)
+                return epmc_verifier(robot, regions.map), "epmc_ik"
+            except (ImportError, ReachmapError) as err:
+                why = " ".join(str(err).split())
+    return grid_membership_verifier(regions), f"{GridMembershipVerifier.__name__} ({why})"
 
 
 @dataclass
@@ -236,7 +253,8 @@ class StudyResult:
         ax.set_ylabel("Avg(c) [energy units]")
         ax.set_title(f"Table II study on {p['regions']['kind']}: N={p['n']}, seed={p['seed']}, "
                      f"{cm['metric']} d, $\\gamma$={cm['gamma']:g}, $\\beta$={cm['beta']:g}, "
-                     f"$\\Sigma$={p['mpoi_model']['sigma2']}·I, trunc={p['mpoi_model']['truncation']}",
+                     f"$\\Sigma$={p['mpoi_model']['sigma2']}·I, "
+                     f"trunc={p['mpoi_model']['truncation']}",
                      fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend()
@@ -245,14 +263,23 @@ class StudyResult:
         plt.close(fig)
 
 
-_SHARED: dict[str, Any] = {}  # the study context, inherited by forked workers
+_SHARED: dict[str, Any] = {}  # the study context (set in the parent or in each worker)
 
 
-def _worker_init() -> None:
-    from . import _search, expectation
+def _worker_init(payload: bytes) -> None:
+    """Worker process (spawned): rebuild the context; one numba thread per worker."""
+    import pickle
 
-    _search.FORCE_SERIAL = True  # OpenMP is not fork-safe; workers run serial kernels
-    expectation.FORCE_SERIAL = True
+    import numba
+
+    numba.set_num_threads(1)
+    ctx = pickle.loads(payload)
+    if ctx["verify"] is None:  # the default verifier is rebuilt here (it holds a robot)
+        ctx["verify"], _ = default_verifier(ctx["regions"])
+    ctx["planners"] = {a: make_planner(a, ctx["regions"], cost=ctx["cost"], mpoi=ctx["mpoi"],
+                                       search=ctx["search"]) for a in ctx["algorithms"]}
+    _SHARED.clear()
+    _SHARED.update(ctx)
 
 
 def _simulate_range(lo: int, hi: int) -> tuple[np.ndarray, ...]:
@@ -287,6 +314,21 @@ def _simulate_range(lo: int, hi: int) -> tuple[np.ndarray, ...]:
     return energy, success, in_place, rejected, t_plan
 
 
+def _payload(regions: Regions, sc: Scenarios, cost: CostModel, mpoi: MPOIModel,
+             search: SearchConfig, algorithms: tuple[str, ...], cfg: StudyConfig,
+             verify: Verifier, default: bool) -> bytes | None:
+    """Pickled context for spawned workers; None when the verifier cannot be sent."""
+    import pickle
+
+    ctx = dict(scenarios=sc, regions=regions, cost=cost, mpoi=mpoi, search=search,
+               algorithms=algorithms, lengths=tuple(cfg.path_lengths),
+               verify=None if default and isinstance(regions, MapRegions) else verify)
+    try:
+        return pickle.dumps(ctx)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None  # an unpicklable custom verifier: run in this process
+
+
 def run_study(regions: Regions, cfg: StudyConfig | None = None,
               cost: CostModel | None = None, mpoi: MPOIModel | None = None,
               search: SearchConfig | None = None, verify: Verifier | None = None,
@@ -307,12 +349,14 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
         verifier_label: Name recorded in the parameters.
         algorithms: Subset of ("a", "b", "c").
         progress: Called with (done, total) after each TROI (single process only).
-        workers: Worker processes (fork); the numbers do not depend on it.
+        workers: Worker processes (spawned; the context is pickled, the default map
+            verifier is rebuilt in each); the numbers do not depend on it.
     """
     cfg = cfg or StudyConfig()
     cost = cost or CostModel()
     mpoi = mpoi or MPOIModel()
     search = search or SearchConfig()
+    default = verify is None
     if verify is None:
         verify, label = default_verifier(regions)
     else:
@@ -326,15 +370,19 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
                    progress=progress if workers == 1 else None)
     t0 = time.perf_counter()
     n = cfg.n
-    if workers <= 1 or n < 2 * workers:
+    payload = _payload(regions, sc, cost, mpoi, search, tuple(algorithms), cfg, verify,
+                       default) if workers > 1 and n >= 2 * workers else None
+    if payload is None:
         parts = [_simulate_range(0, n)]
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
+        # spawned (not forked) workers: OpenMP, used by numba's parallel kernels, is not
+        # fork-safe once the parent has used it
         cuts = np.linspace(0, n, 4 * workers + 1).astype(int)
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"),
-                                 initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init, initargs=(payload,)) as ex:
             futs = [ex.submit(_simulate_range, int(a), int(b))
                     for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
             parts = [f.result() for f in futs]

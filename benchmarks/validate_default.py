@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Validate the default maps (maps/spot_z1.h5): witness re-check and false-negative rate.
+
+Builds the map with the CLI (``python cli.py build``) if the file is missing, then runs
+:func:`reachmap.validate.recheck_witnesses` (with the extra dense occlusion test),
+:func:`reachmap.validate.estimate_false_negatives` and
+:func:`reachmap.validate.estimate_search_power`, and prints the figures quoted in
+``docs/validation.md``. Not a test: it takes minutes.
+
+Usage::
+
+    python benchmarks/validate_default.py [--map maps/spot_z1.h5] [--samples 400]
+        [--seed 0] [--restarts 16] [--power 100] [--json-out FILE]
+
+With 400 samples per map and no false negative found, the 95 % Wilson upper bound is
+0.95 %, the smallest sample that can show "at most 1 %".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the validation; returns 1 when a witness fails, else 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--map", default=str(REPO / "maps" / "spot_z1.h5"))
+    ap.add_argument("--samples", type=int, default=400, help="border cells per map")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--restarts", type=int, default=16)
+    ap.add_argument("--power", type=int, default=100,
+                    help="hidden feasible border cells per map for the search power")
+    ap.add_argument("--json-out", help="also write every figure to this JSON file")
+    a = ap.parse_args(argv)
+
+    path = Path(a.map)
+    if not path.exists():
+        print(f"{path} missing: building it with `python cli.py build --out {path}`",
+              flush=True)
+        subprocess.run([sys.executable, str(REPO / "cli.py"), "build", "--out", str(path)],
+                       check=True, cwd=REPO)
+
+    from reachmap import validate as V
+    from reachmap.mapio import load_map
+
+    t0 = time.perf_counter()
+    m = load_map(path)
+    t_load = time.perf_counter() - t0
+    b = m.config.get("build", {})
+    print(f"map {path}: robot {m.robot}, sha256 {m.robot_sha256[:12]}..., built "
+          f"{m.created_utc} by reachmap {m.reachmap_version}, "
+          f"{m.manipulation.feasible.shape[0]} x {m.manipulation.feasible.shape[1]} cells of "
+          f"{100 * m.manipulation.resolution:.1f} cm, {len(m.observation.r)} radii, "
+          f"collision_checked={m.collision_checked}, build seed {b.get('seed')}, "
+          f"{b.get('n_samples')} forward samples (loaded in {t_load:.1f} s)", flush=True)
+
+    ck = V._Checker(m)
+    wr = V.recheck_witnesses(m, dense_ring=128)
+    for s in (wr.manipulation, wr.observation):
+        print(f"witnesses {s.name}: {s.passed}/{s.checked} pass"
+              + (f", FAILED {s.failed} {s.failed_by_check}" if s.failed else "")
+              + f"; worst margins {V._fmt_worst(s)}", flush=True)
+    print(f"dense occlusion (128 boundary samples, not a failure): "
+          f"{wr.observation.occluded_dense}/{wr.observation.passed} R_o views hidden")
+    print(f"provenance problems: {wr.provenance or 'none'}; re-check {wr.seconds:.1f} s",
+          flush=True)
+    for f in (wr.manipulation.failures + wr.observation.failures)[:10]:
+        print(f"  FAIL {f.describe()}")
+
+    fn = V.estimate_false_negatives(m, a.samples, a.seed, a.restarts, _checker=ck)
+    print(f"false negatives ({a.restarts} restarts, seed {a.seed}):")
+    for r in (fn.manipulation, fn.observation):
+        print(f"  {r.describe()} [{r.seconds:.1f} s]", flush=True)
+    print(f"  R_o per radius [sampled, found]: {fn.observation.per_layer}")
+
+    pw = None
+    if a.power > 0:
+        pw = V.estimate_search_power(m, a.power, a.seed, a.restarts, _checker=ck)
+        print("search power (hidden feasible border cells recovered):")
+        for r in (pw.manipulation, pw.observation):
+            print(f"  {r.describe('hidden cells')} [{r.seconds:.1f} s]", flush=True)
+    total = time.perf_counter() - t0
+    print(f"total {total:.1f} s")
+
+    if a.json_out:
+        Path(a.json_out).write_text(json.dumps({
+            "map": str(path), "created_utc": m.created_utc, "robot_sha256": m.robot_sha256,
+            "witnesses": wr.to_dict(), "false_negatives": fn.to_dict(),
+            "search_power": None if pw is None else pw.to_dict(), "seconds_total": total,
+        }, indent=2, default=float))
+    return 0 if wr.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
