@@ -62,13 +62,14 @@ class BuildConfig:
     n_samples: int = 200_000  # forward samples (before collision filtering)
     max_seeds: int = 8  # neighbour witnesses tried per frontier cell
     sample_seeds: int = 16  # nearest forward samples also tried per frontier cell
-    roll_variants: int = 8  # tool-roll angles tried for each EPMC solution
+    roll_variants: int = 12  # tool-roll angles tried for each EPMC solution
     restarts_m: int = 16  # random restarts tried on every R_m frontier cell
     restarts_o: int = 8  # random restarts tried on every R_o frontier cell
     closure_restarts_m: int = 64  # closure pass: restarts on every R_m border cell
     closure_iters_m: int = 150  # closure pass: LM iterations for R_m
     closure_restarts_o: int = 24  # closure pass: restarts on every R_o border cell
     closure_iters_o: int = 30  # closure pass: ascent iterations for R_o
+    closure_perturb: int = 16  # closure pass: perturbed copies of the best neighbour (R_o: half)
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
@@ -133,9 +134,12 @@ class _Flood:
     def __init__(self, shape: tuple[int, int], nq: int,
                  solve: Callable[[np.ndarray, np.ndarray], IKResult],
                  collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int,
-                 extra: Callable[[np.ndarray], np.ndarray] | None = None):
+                 extra: Callable[[np.ndarray], np.ndarray] | None = None,
+                 limits: tuple[np.ndarray, np.ndarray] | None = None, perturb: int = 0):
         self.shape = shape
         self.extra = extra
+        self.limits = limits
+        self.perturb = perturb
         self.solve = solve
         self.collide = collide
         self.max_seeds = max_seeds
@@ -218,8 +222,16 @@ class _Flood:
             if len(cells) == 0 or len(pool) == 0:
                 return
             self.closed[cells[:, 0], cells[:, 1]] = True
-            seeds = np.concatenate([self.neighbour_seeds(cells),
-                                    np.broadcast_to(pool, (len(cells),) + pool.shape)], axis=1)
+            nbr = self.neighbour_seeds(cells)
+            parts = [nbr, np.broadcast_to(pool, (len(cells),) + pool.shape)]
+            if self.perturb > 0 and self.limits is not None:
+                # local restarts around the best neighbour witness: near the body the
+                # collision-free solutions are thin sets next to colliding ones
+                rng = np.random.default_rng(len(cells))
+                lo, hi = self.limits
+                P = nbr[:, :1] + rng.normal(0.0, 0.4, (len(cells), self.perturb, nbr.shape[2]))
+                parts.append(np.clip(P, lo, hi))
+            seeds = np.concatenate(parts, axis=1)
             solve, self.solve = self.solve, strong or self.solve
             try:
                 new = self.attempt(cells, seeds)
@@ -445,7 +457,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     if lay_m is None:
         t0 = time.perf_counter()
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
-                    _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]))
+                    _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
+                    (lo, hi), cfg.closure_perturb)
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
@@ -476,7 +489,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
                                         good=cfg.view_good)
 
-            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds, seeds_o)
+            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds, seeds_o, (lo, hi),
+                        cfg.closure_perturb // 2)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)
@@ -486,7 +500,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 fl.attempt(c_fs[mask], s_fs[mask])
             else:
                 fl.attempt(c_fs, s_fs)
-            fl.run(lambda n, stage=stage: report(stage, 1 + k, f"{n} cells"))
+            fl.run(lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells"))
 
             def strong_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
                 d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
@@ -494,7 +508,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                                         good=cfg.view_good)
 
             fl.close(strong_o, Q[: cfg.closure_restarts_o],
-                     lambda n, stage=stage: report(stage, 1 + k, f"{n} cells (closure)"))
+                     lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells (closure)"))
             lay = fl.layer
             lay.seconds = time.perf_counter() - t0
             if ckpt:

@@ -120,7 +120,8 @@ class TaskConfig:
         eps_min = _number(d, "eps_min", where, lo=0.0, default=dflt.eps_min)
         eps_max = _number(d, "eps_max", where, lo=0.0, lo_open=True, default=dflt.eps_max)
         if eps_max <= eps_min:
-            raise ConfigError(f"{where}: eps_max = {eps_max} must be larger than eps_min = {eps_min}")
+            raise ConfigError(
+                f"{where}: eps_max = {eps_max} must be larger than eps_min = {eps_min}")
         return cls(
             eps_min=eps_min, eps_max=eps_max,
             delta=_number(d, "delta", where, lo=0.0, hi=1.0, lo_open=True, default=dflt.delta),
@@ -214,7 +215,8 @@ class GridConfig:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"grid: {k} must be a finite number, got {v!r}")
         if not 0.001 <= self.resolution <= 0.5:
-            raise ConfigError(f"grid: resolution = {self.resolution} m is out of range [0.001, 0.5]")
+            raise ConfigError(
+                f"grid: resolution = {self.resolution} m is out of range [0.001, 0.5]")
         if not 0.0 < self.r_min <= self.r_max:
             raise ConfigError(f"grid: need 0 < r_min <= r_max, got {self.r_min}, {self.r_max}")
         if self.r_step <= 0:

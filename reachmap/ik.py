@@ -438,7 +438,7 @@ def _pose_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lo
     ep = 1e9
     er = 1e9
     it = 0
-    for it in range(max_iter):
+    for it in range(max_iter):  # noqa: B007 - the count is returned
         _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
         R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
         for r in range(3):

@@ -633,8 +633,9 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
 
     cam = (robot.config.camera if robot is not None else None)
     cam_txt = (f"{cam.model or 'camera'} fx={cam.fx:g} px" if cam is not None else "")
+    asked = "" if abs(rk - float(r)) < 1e-9 else f" (the map layer used for r = {r:g} m)"
     fig.suptitle(f"Inverse-reachability regions of {m.robot}: R_o for a TROI of radius "
-                 f"{rk:.2f} m and R_m ({mm.resolution * 100:.0f} cm cells; {cam_txt})\n"
+                 f"{rk:.2f} m{asked} and R_m ({mm.resolution * 100:.0f} cm cells; {cam_txt})\n"
                  f"classifier: Type {pt.type} — {pt.explanation}; R_o {pt.area_o:.2f} m², "
                  f"R_m {pt.area_m:.2f} m², overlap {pt.area_overlap:.2f} m²", fontsize=11)
     return fig
@@ -686,8 +687,8 @@ PROBLEM_TYPE_VARIANTS: dict[str, Variant] = {
     "I": Variant("far-sighted (telephoto) camera: fx = fy = 3000 px (24° x 14° field of view)",
                  camera={"fx": 3000.0, "fy": 3000.0}),
     "II": Variant("the default robot (D435 colour, fx = fy = 924 px, δ = 0.25, 0.30 m torch)"),
-    "III": Variant("near-sighted wide-angle camera fx = fy = 600 px, pitched 60° down from a "
-                   "1.5 m torch", camera={"fx": 600.0, "fy": 600.0},
+    "III": Variant("near-sighted wide-angle camera fx = fy = 600 px (94° x 62°), pitched 60° "
+                   "down from a 1.5 m torch", camera={"fx": 600.0, "fy": 600.0},
                    torch={"length": 1.5, "camera_pitch_deg": 60.0}),
     "IV": Variant("the default robot, MPOI 2.5 m ahead of the TROI centre (stale prescan)",
                   mpoi_offset=(2.5, 0.0)),
@@ -862,9 +863,9 @@ def plot_problem_types(cases: Sequence[ProblemCase]) -> Figure:
                  + (f"  (chosen for Type {case.expected})"
                     if case.expected and case.expected != pt.type else ""),
                  _wrap(case.label or m.robot, 72),
-                 f"R_o {pt.area_o:.2f} m², R_m {pt.area_m:.2f} m², overlap "
+                 f"R_o {pt.area_o:.2f} m², R_m {mm.area():.2f} m², overlap "
                  f"{pt.area_overlap:.2f} m²; fx = {cam.get('fx', float('nan')):g} px, "
-                 f"δ = {task.get('delta', float('nan')):g}"]
+                 f"δ = {task.get('delta', float('nan')):g}; {100 * h:g} cm cells"]
         ax.set_title("\n".join(lines), fontsize=9,
                      color="k" if not case.expected or case.expected == pt.type else "#b00000")
     for ax in axs[n:]:
@@ -883,10 +884,10 @@ def plot_problem_types(cases: Sequence[ProblemCase]) -> Figure:
     fig.legend(handles=handles, loc="outside lower center", ncols=5, fontsize=8.5,
                frameon=False)
     robots = sorted({c.reach_map.robot for c in cases})
-    res = sorted({round(c.reach_map.manipulation.resolution * 100, 1) for c in cases})
+    radii = sorted({float(c.r) for c in cases})
     fig.suptitle(f"CAPM problem types (paper Fig. 5) from real maps of {', '.join(robots)} "
-                 f"with one parameter changed; TROI r = {cases[0].r:g} m, "
-                 f"{'/'.join(f'{v:g}' for v in res)} cm cells", fontsize=11)
+                 f"with one parameter changed, labelled by the classifier; TROI r = "
+                 f"{', '.join(f'{v:g}' for v in radii)} m", fontsize=11)
     return fig
 
 
@@ -1109,8 +1110,9 @@ def plot_plan(source: ReachMap | Regions, start: Sequence[float], troi: Sequence
                  f"r = {t[2]:.2f} m; start ({p0.start[0]:.2f}, {p0.start[1]:.2f}), end "
                  f"({p0.kmax[0]:.2f}, {p0.kmax[1]:.2f}) m\ncost: {cm.metric} d, "
                  f"γ = {cm.gamma:g}, β = {cm.beta:g}; MPOI model Σ = "
-                 f"{p0.mpoi_model.to_dict()['sigma2']}·I, truncated to "
-                 f"{p0.mpoi_model.truncation}", fontsize=11)
+                 f"{p0.mpoi_model.to_dict()['sigma2']}·I, "
+                 + ("truncated to the TROI" if p0.mpoi_model.truncation == "troi"
+                    else "not truncated"), fontsize=11)
     return fig
 
 
@@ -1121,21 +1123,23 @@ def plot_study(result: StudyResult, paper: bool = True) -> Figure:
     """Table II of a study (:func:`reachmap.planning.study.run_study`) as a figure.
 
     Left: the table (success rate over all 5N instances, Avg(c) per path length, η_bc).
-    Right: Avg(c) against the path length for the algorithms, η_bc annotated; with
-    ``paper`` the published Table II values as faint dashed lines for comparison.
+    Right: Avg(c) against the path length for the algorithms and, below, η_bc per path
+    length; with ``paper`` the published Table II values as faint dashed lines and a
+    second table for comparison.
     """
     from .planning.study import PAPER_TABLE_II
 
     algs = result.algorithms
     ls = [float(v) for v in result.path_lengths]
-    fig = _new_figure((13.0, 5.2))
-    gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.15])
-    ax_t = fig.add_subplot(gs[0, 0])
-    ax = fig.add_subplot(gs[0, 1])
+    has_bc = "b" in algs and "c" in algs
+    fig = _new_figure((13.0, 6.0))
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.0, 1.15], height_ratios=[3.0, 1.1])
+    ax_t = fig.add_subplot(gs[:, 0])
+    ax = fig.add_subplot(gs[0, 1] if has_bc else gs[:, 1])
+    ax_e = fig.add_subplot(gs[1, 1], sharex=ax) if has_bc else None
     names = {"a": "a: deterministic", "b": "b: decoupled", "c": "c: CAPM"}
     colors = {"a": "#1f77b4", "b": "#ff7f0e", "c": "#2ca02c"}
 
-    has_bc = "b" in algs and "c" in algs
     rows = [[a, f"{100 * result.success_rate(a):.1f}"]
             + [f"{v:.2f}" for v in result.avg_cost(a)] for a in algs]
     if has_bc:
@@ -1173,17 +1177,34 @@ def plot_study(result: StudyResult, paper: bool = True) -> Figure:
         if paper and len(ls) == len(PATH_LENGTHS_PAPER):
             ax.plot(PATH_LENGTHS_PAPER, PAPER_TABLE_II["avg_cost"][a], "x--", color=colors[a],
                     lw=1, alpha=0.45, label=f"paper Table II, {a}")
-    if has_bc:
-        b = result.avg_cost("b")
-        for xv, yv, e in zip(ls, b, result.eta_bc(), strict=True):
-            ax.annotate(f"η_bc = {e:.3f}", (xv, yv), textcoords="offset points", xytext=(0, 9),
-                        ha="center", fontsize=8.5, color="#2ca02c")
-        ax.margins(x=0.07, y=0.12)
-    ax.set_xlabel("path length L [m]")
     ax.set_ylabel("Avg(c) [energy units]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False)
     ax.set_title("Avg(c) against path length", fontsize=10)
+    ax.set_xticks(ls)
+    if ax_e is not None:
+        eta = result.eta_bc()
+        w = 0.35 * (min(np.diff(ls)) if len(ls) > 1 else 1.0)
+        ax_e.bar(ls, eta, width=w, color=colors["c"], alpha=0.75, label="η_bc, this run")
+        if paper and len(ls) == len(PATH_LENGTHS_PAPER):
+            ax_e.plot(PATH_LENGTHS_PAPER, PAPER_TABLE_II["eta_bc"], "x--", color="#555555",
+                      lw=1, label="η_bc, paper")
+        for xv, e in zip(ls, eta, strict=True):  # at the foot of the bars: clear of the line
+            ax_e.annotate(f"{e:.3f}", (xv, 0.0), textcoords="offset points", xytext=(0, 3),
+                          ha="center", va="bottom", fontsize=8, zorder=5,
+                          bbox=dict(boxstyle="round,pad=0.12", facecolor="white",
+                                    edgecolor="none", alpha=0.85))
+        top = max([float(np.max(eta))] + (list(PAPER_TABLE_II["eta_bc"]) if paper else []))
+        ax_e.set_ylim(min(0.0, float(np.min(eta)) * 1.2), 1.35 * max(top, 1e-3))
+        ax_e.set_ylabel("η_bc [-]")
+        ax_e.grid(True, alpha=0.3)
+        ax_e.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False)
+        ax_e.set_xlabel("path length L [m]")
+        ax_e.set_title("energy saving of CAPM over decoupled: η_bc = (Avg_b − Avg_c) / Avg_c",
+                       fontsize=9.5)
+        ax.tick_params(labelbottom=False)
+    else:
+        ax.set_xlabel("path length L [m]")
     p = result.params
     reg = p.get("regions", {})
     if reg.get("kind") == "rings":
@@ -1207,6 +1228,9 @@ PATH_LENGTHS_PAPER = (2.75, 3.25, 3.75, 4.25, 4.75)
 
 # ------------------------------------------------------------------------------ CLI
 
+DEFAULT_MAP = Path("maps") / "spot_z1.h5"
+PLAN_DEFAULTS = {"start": "-1.5,-0.5,0", "troi": "1.5,0.2,0.25", "end": "3.5,1.0,0"}
+
 
 def _floats(text: str, n: int | tuple[int, ...], what: str) -> tuple[float, ...]:
     ns = (n,) if isinstance(n, int) else n
@@ -1227,13 +1251,47 @@ def _positive(v: float | None, what: str) -> float | None:
     return v
 
 
-def _load_map(path: str | None) -> ReachMap:
+def _load_map(a: argparse.Namespace) -> ReachMap:
     from .mapio import load_map
 
-    p = Path(path) if path else Path("maps") / "spot_z1.h5"
+    p = Path(a.map) if a.map else DEFAULT_MAP
     if not p.is_file():
         raise InputError(f"map file {p} not found (build it with `reachmap build`)")
-    return load_map(p)
+    return load_map(p, expected_sha256=a.map_sha256, force=a.force)
+
+
+def _models(a: argparse.Namespace) -> dict[str, Any]:
+    """Cost and MPOI model of the ``plan``/``simulate`` options."""
+    from .errors import ConfigError
+    from .planning import CostModel, MPOIModel
+
+    try:
+        return {"cost": CostModel(gamma=a.gamma, beta=a.beta, metric=a.metric),
+                "mpoi": MPOIModel(sigma2=a.sigma2, truncation=a.truncation)}
+    except ConfigError as err:
+        raise InputError(str(err)) from err
+
+
+def _cli_regions(a: argparse.Namespace, default: str) -> Any:
+    """Regions of the ``plan``/``simulate`` options: --rings, --regions, --map."""
+    from .errors import ConfigError
+    from .planning import MapRegions, RingRegions
+    from .planning.study import default_rings
+
+    kind = a.regions or ("rings" if a.rings else default)
+    if kind == "rings":
+        if a.map:
+            raise InputError("give either --map or rings (--regions rings, --rings), not both")
+        if not a.rings:
+            return default_rings()
+        v = _floats(a.rings, 4, "--rings")
+        try:
+            return RingRegions(*v)
+        except ConfigError as err:
+            raise InputError(str(err)) from err
+    if a.rings:
+        raise InputError("--rings needs --regions rings (or no --regions)")
+    return MapRegions(_load_map(a))
 
 
 def _cmd_plot(a: argparse.Namespace) -> int:
@@ -1241,86 +1299,104 @@ def _cmd_plot(a: argparse.Namespace) -> int:
     r = _positive(a.r, "--r")
     if a.n is not None and a.n < 1:
         raise InputError(f"--n must be >= 1, got {a.n}")
-    if a.seed is not None and a.seed < 0:
+    if a.seed < 0:
         raise InputError(f"--seed must be >= 0, got {a.seed}")
     if a.kind == "regions":
-        m = _load_map(a.map)
+        m = _load_map(a)
         troi = _floats(a.troi, (2, 3), "--troi") if a.troi else (0.0, 0.0)
         rr = r if r is not None else (troi[2] if len(troi) == 3 else 0.25)
         yaw = _floats(a.yaw, 1, "--yaw")[0] if a.yaw else 0.0
         fig = plot_regions(m, rr, troi_world=troi[:2], yaw=yaw)
     elif a.kind == "types":
-        base = _load_map(a.map) if a.map else None
+        base = _load_map(a) if a.map else None
         res = _positive(a.resolution, "--resolution") or 0.04
         if not 0.01 <= res <= 0.1:
             raise InputError(f"--resolution must be in [0.01, 0.1] m, got {res}")
         fig = plot_problem_types(problem_type_cases(r if r is not None else 0.25, res,
                                                     default_map=base))
     elif a.kind == "plan":
-        start = _floats(a.start or "-1.5,-0.5,0", 3, "--start")
-        end = _floats(a.end or "3.5,1.0,0", 3, "--end")
-        troi = _floats(a.troi or "1.5,0.2,0.25", (2, 3), "--troi")
-        if len(troi) == 2:
-            troi = (*troi, r if r is not None else 0.25)
-        elif r is not None:
-            troi = (troi[0], troi[1], r)
-        _positive(troi[2], "TROI radius")
+        start = _floats(a.start or PLAN_DEFAULTS["start"], 3, "--start")
+        end = _floats(a.end or PLAN_DEFAULTS["end"], 3, "--end")
+        troi = _floats(a.troi or PLAN_DEFAULTS["troi"], (2, 3), "--troi")
+        if len(troi) == 2 or r is not None:
+            troi = (troi[0], troi[1], r if r is not None else 0.25)
+        _positive(troi[2], "the TROI radius")
         mpoi = _floats(a.mpoi, 2, "--mpoi") if a.mpoi else None
-        src: Any = _study_regions(a)
-        fig = plot_plan(src, start, troi, end, mpoi=mpoi, n_samples=a.n or 300,
-                        seed=a.seed or 0)
+        algs = tuple(a.algorithms)
+        fig = plot_plan(_cli_regions(a, "maps"), start, troi, end, mpoi=mpoi,
+                        n_samples=a.n or 300, seed=a.seed, algorithms=algs,
+                        planner_kwargs=_models(a))
     else:  # simulation
         from .planning.study import StudyConfig, run_study
 
-        regions = _study_regions(a)
-        res = run_study(regions, StudyConfig(n=a.n or 100, seed=a.seed or 0))
-        fig = plot_study(res)
+        regions = _cli_regions(a, "rings")
+        res_ = run_study(regions, StudyConfig(n=a.n or 1000, seed=a.seed), **_models(a))
+        fig = plot_study(res_)
     p = save_figure(fig, out)
     print(f"wrote {p}")
     return 0
 
 
-def _study_regions(a: argparse.Namespace) -> Any:
-    from .planning import MapRegions
-    from .planning.study import default_rings
-
-    if a.regions == "rings":
-        return default_rings()
-    return MapRegions(_load_map(a.map))
-
-
 def add_subparsers(sub: Any) -> None:
-    """Register ``reachmap plot regions|types|plan|simulation`` on the CLI's subparsers."""
+    """Register ``reachmap plot regions|types|plan|simulation`` on the CLI's subparsers.
+
+    The region, cost and MPOI options are those of ``reachmap plan`` / ``simulate``.
+    """
+    from .planning.energy import METRICS
+    from .planning.expectation import TRUNCATIONS
+
     p = sub.add_parser(
         "plot", help="draw a figure: regions (Fig. 4), types (Fig. 5), plan, simulation "
                      "(Table II)",
         description="Draw a figure from the real maps and planners and save it as PNG, PDF "
                     "or SVG. Poses are x,y,yaw in the world [m, m, rad]; a TROI is x,y,r [m].")
     # values such as "-1.5,-0.5,0" are poses, not options
-    p._negative_number_matcher = re.compile(r"^-(\d|\.\d)")
+    p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.add_argument("kind", choices=("regions", "types", "plan", "simulation"))
-    p.add_argument("--map", help="map file (default maps/spot_z1.h5; for types: the map of "
-                                 "the default robot for Types II and IV, else built small)")
-    p.add_argument("--out", help="output file .png, .pdf or .svg (default KIND.png)")
+    p.add_argument("--out", metavar="FILE", help="output .png, .pdf or .svg (default KIND.png)")
     p.add_argument("--r", type=float, help="TROI radius [m] (default 0.25)")
-    p.add_argument("--troi", help="TROI x,y[,r] [m] (regions: the world TROI of panel b)")
-    p.add_argument("--yaw", help="regions: body yaw of panel b [rad] (default 0)")
-    p.add_argument("--start", help="plan: start pose x,y,yaw (default -1.5,-0.5,0)")
-    p.add_argument("--end", help="plan: end pose x,y,yaw (default 3.5,1.0,0)")
-    p.add_argument("--mpoi", help="plan: an observed MPOI x,y [m]: mark where each planner "
-                                  "acts from")
-    p.add_argument("--n", type=int, help="plan: MPOI samples shown (300); simulation: TROIs "
-                                         "(100)")
-    p.add_argument("--seed", type=int, help="random seed (default 0)")
-    p.add_argument("--regions", choices=("maps", "rings"), default=None,
-                   help="plan/simulation: plan on the map (default for plan) or on the "
-                        "paper's rings (default for simulation)")
-    p.add_argument("--resolution", type=float,
+    p.add_argument("--n", type=int, help="plan: MPOI samples shown (default 300); "
+                                         "simulation: TROIs (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    g = p.add_argument_group("regions")
+    g.add_argument("--map", metavar="MAP", help=f"HDF5 map file (default {DEFAULT_MAP}); "
+                   "types: the default robot's map for Types II and IV (else built small)")
+    g.add_argument("--map-sha256", default=None, help="expected robot SHA-256 of the map")
+    g.add_argument("--force", action="store_true", help="load a map despite a mismatch")
+    g.add_argument("--regions", choices=("maps", "rings"), default=None,
+                   help="plan/simulation: the map (default for plan) or the paper's rings "
+                        "(default for simulation)")
+    g.add_argument("--rings", metavar="RO_IN,RO_OUT,RM_IN,RM_OUT",
+                   help="plan/simulation: analytic ring regions [m] instead of a map")
+    g = p.add_argument_group("regions / types figures")
+    g.add_argument("--troi", metavar="x,y[,r]",
+                   help="regions: TROI of panel (b) (default 0,0); plan: the TROI "
+                        f"(default {PLAN_DEFAULTS['troi']})")
+    g.add_argument("--yaw", metavar="RAD", help="regions: body yaw of panel (b) (default 0)")
+    g.add_argument("--resolution", type=float,
                    help="types: cell size of the variant maps built [m] (default 0.04)")
-    p.set_defaults(func=_cmd_plot_dispatch)
+    g = p.add_argument_group("plan figure")
+    g.add_argument("--start", metavar="x,y,yaw",
+                   help=f"start body pose (default {PLAN_DEFAULTS['start']})")
+    g.add_argument("--end", metavar="x,y,yaw",
+                   help=f"end body pose (default {PLAN_DEFAULTS['end']})")
+    g.add_argument("--mpoi", metavar="x,y", help="an observed MPOI: mark where each planner "
+                                                 "acts from")
+    g.add_argument("--algorithms", default="abc", type=_alg_list,
+                   help="planners to draw, a subset of abc (default abc)")
+    g = p.add_argument_group("cost and MPOI model (plan, simulation)")
+    g.add_argument("--metric", choices=METRICS, default="euclidean",
+                   help="translation term of d: ||dX|| (default) or ||dX||^2")
+    g.add_argument("--gamma", type=float, default=2.0, help="weight of d in c (default 2)")
+    g.add_argument("--beta", type=float, default=0.0, help="weight of the yaw term of d")
+    g.add_argument("--sigma2", type=float, default=None,
+                   help="MPOI variance per axis [m^2] (default: r_w, paper V-A)")
+    g.add_argument("--truncation", choices=TRUNCATIONS, default="troi",
+                   help="truncate the MPOI Gaussian to the TROI disc (default) or not")
+    p.set_defaults(func=_cmd_plot)
 
 
-def _cmd_plot_dispatch(a: argparse.Namespace) -> int:
-    if a.regions is None:
-        a.regions = "rings" if a.kind == "simulation" else "maps"
-    return _cmd_plot(a)
+def _alg_list(text: str) -> str:
+    if not text or any(c not in "abc" for c in text) or len(set(text)) != len(text):
+        raise argparse.ArgumentTypeError(f"expected a subset of abc, got {text!r}")
+    return text

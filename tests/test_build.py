@@ -107,3 +107,21 @@ def test_bad_grid(bad):
 
     with pytest.raises(ConfigError):
         GridConfig(**bad)
+
+
+def test_b1_builds_with_the_same_code(b1):
+    """The second robot builds with no code change: only its TOML and URDF differ."""
+    from reachmap.robots import read_robot
+
+    src = read_robot("b1_z1")
+    m = build_maps(b1, src.urdf_text, src.toml_text, src.sha256,
+                   BuildConfig(grid=GridConfig(resolution=0.06, r_min=0.25, r_max=0.25),
+                               n_samples=20_000))
+    assert m.manipulation.feasible.sum() > 20
+    assert m.observation.feasible.sum() > 20
+    mm = m.manipulation
+    task = b1.config.task
+    for i, j in np.argwhere(mm.feasible)[:40]:
+        T = _pin_pose(b1, mm.q[i, j], b1.tool)
+        assert epmc.epmc(T[:3, 3], T[:3, :3] @ b1.tool_axis, np.array([mm.x[i], mm.y[j], 0.0]),
+                         task)

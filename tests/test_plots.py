@@ -197,11 +197,15 @@ def test_study_figure():
 
     res = run_study(default_rings(), StudyConfig(n=3, seed=2))
     fig = plots.plot_study(res)
-    ax_t, ax = fig.axes
+    ax_t, ax, ax_e = fig.axes
     cells = [c.get_text().get_text() for t in ax_t.tables for c in t.get_celld().values()]
     assert f"{100 * res.success_rate('a'):.1f}" in cells
     assert f"{res.eta_bc()[0]:.3f}" in cells
-    assert "[m]" in ax.get_xlabel() and ax.get_ylabel()
+    assert f"{res.avg_cost('c')[-1]:.2f}" in cells
+    assert ax.get_ylabel() and "[m]" in ax_e.get_xlabel() and "η_bc" in ax_e.get_ylabel()
+    for a, line in zip("abc", ax.lines[::2], strict=True):  # this run's curves
+        assert np.allclose(line.get_ydata(), res.avg_cost(a))
+    assert np.allclose([b.get_height() for b in ax_e.patches], res.eta_bc())
     assert any("c: CAPM" in t for t in _legend_texts(fig))
     assert "N = 3" in fig.get_suptitle() and "rings" in fig.get_suptitle()
 

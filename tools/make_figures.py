@@ -37,11 +37,12 @@ PLAN = dict(start=(-1.5, -0.5, 0.0), troi=(1.5, 0.2, 0.25), end=(3.5, 1.0, 0.0),
 
 
 def _shrink(path: Path) -> None:
-    """Re-encode a PNG with a 256-colour palette (about 3x smaller, same look)."""
+    """Re-encode a PNG with a 256-colour palette (about 3x smaller, same look; the octree
+    method keeps small saturated markers such as the MPOI star)."""
     from PIL import Image
 
     with Image.open(path) as im:
-        q = im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+        q = im.convert("RGB").quantize(colors=256, method=Image.Quantize.FASTOCTREE,
                                        dither=Image.Dither.NONE)
     q.save(path, optimize=True)
 
