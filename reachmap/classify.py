@@ -69,7 +69,8 @@ def classify(m: ReachMap, r: float, mpoi_offset: tuple[float, float] = (0.0, 0.0
     # TROI centre p is in R_m(MPOI) iff p + offset is an R_m cell
     fm = _shift(m.manipulation.feasible.astype(bool), di, dj)
     a = h * h
-    no, nm, ni = int(fo.sum()), int(fm.sum()), int((fo & fm).sum())
+    # R_m's own size does not depend on the offset (cells shifted off the grid still count)
+    no, nm, ni = int(fo.sum()), int(m.manipulation.feasible.sum()), int((fo & fm).sum())
     fr_m = ni / nm if nm else 0.0
     fr_o = ni / no if no else 0.0
     res = dict(r=float(m.observation.r[k]), area_o=no * a, area_m=nm * a, area_overlap=ni * a,

@@ -687,9 +687,9 @@ PROBLEM_TYPE_VARIANTS: dict[str, Variant] = {
     "I": Variant("far-sighted (telephoto) camera: fx = fy = 3000 px (24° x 14° field of view)",
                  camera={"fx": 3000.0, "fy": 3000.0}),
     "II": Variant("the default robot (D435 colour, fx = fy = 924 px, δ = 0.25, 0.30 m torch)"),
-    "III": Variant("near-sighted wide-angle camera fx = fy = 600 px (94° x 62°), pitched 60° "
-                   "down from a 1.5 m torch", camera={"fx": 600.0, "fy": 600.0},
-                   torch={"length": 1.5, "camera_pitch_deg": 60.0}),
+    "III": Variant("near-sighted wide-angle camera fx = fy = 600 px (94° x 62°) looking at "
+                   "right angles to a 1.5 m torch", camera={"fx": 600.0, "fy": 600.0},
+                   torch={"length": 1.5, "camera_pitch_deg": 90.0}),
     "IV": Variant("the default robot, MPOI 2.5 m ahead of the TROI centre (stale prescan)",
                   mpoi_offset=(2.5, 0.0)),
 }

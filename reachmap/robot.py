@@ -7,7 +7,9 @@ are removed with ``pin.buildReducedModel``; every remaining joint is an arm join
 Collision pairs: every arm-moving geometry against every geometry fixed to the body
 (body, legs, arm base), and arm geometries against each other, excluding adjacent links
 (parent/child joints) and pairs that already touch at the reference configuration
-(mid-range of the limits) — the usual "never/adjacent" rule of SRDF generators.
+(mid-range of the limits) — the usual "never/adjacent" rule of SRDF generators. A ground
+slab (z < 0 in B, fixed to the body) collides with every arm geometry, so no witness puts
+the arm, torch or camera below the ground.
 """
 
 from __future__ import annotations
@@ -173,12 +175,25 @@ def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | N
     for fr, what in ((tool, "tool_frame"), (camera, "camera_frame")):
         if fr.joint < 0:
             raise RobotModelError(f"{what} {fr.name!r} is not moved by any arm joint")
+    _add_ground(geom, config.body_height)
     excluded = _setup_collision_pairs(model, geom)
     boxes = _body_boxes(model, geom, config.body_height)
     return RobotModel(config=config, urdf_text=urdf_text, model=model, geom=geom, chain=chain,
                       tool=tool, camera=camera, mount=mount,
                       tool_axis=np.asarray(config.tool_axis, dtype=float),
                       body_boxes=boxes, excluded_pairs=excluded)
+
+
+GROUND = "ground"
+
+
+def _add_ground(geom: pin.GeometryModel, body_height: float) -> None:
+    """A 20 m x 20 m slab under z = 0 of B, fixed to the body: nothing of the arm, the torch
+    or the camera may go below the ground."""
+    box = coal.Box(20.0, 20.0, 0.2)
+    placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, -body_height - 0.1]))
+    obj = pin.GeometryObject(GROUND, 0, 0, placement, box)
+    geom.addGeometryObject(obj)
 
 
 def _adjacent(model: pin.Model, a: int, b: int) -> bool:
@@ -223,7 +238,7 @@ def _body_boxes(model: pin.Model, geom: pin.GeometryModel, body_height: float) -
     pin.forwardKinematics(model, data, pin.neutral(model))
     T_B_root = pin.SE3(np.eye(3), np.array([0.0, 0.0, body_height]))
     for o in geom.geometryObjects:
-        if o.parentJoint != 0 or not isinstance(o.geometry, coal.Box):
+        if o.parentJoint != 0 or not isinstance(o.geometry, coal.Box) or o.name == GROUND:
             continue
         names.append(o.name)
         Ts.append((T_B_root * data.oMi[0] * o.placement).homogeneous)

@@ -382,11 +382,42 @@ class _Checker:
         return (self.T_B_root * self.data.oMf[self.fid_cam]).homogeneous
 
     def collides(self, Q: np.ndarray) -> np.ndarray:
-        """Collision flags (coal, via Pinocchio) of map-order configurations (n, nq)."""
+        """Collision flags (coal, via Pinocchio) of map-order configurations (n, nq).
+
+        Not :meth:`RobotModel.collides`: with one ``GeometryData`` reused over many
+        configurations (its serial loop and ``GeometryPool``), coal warm-starts GJK from
+        the previous query (``enable_cached_gjk_guess``, on by default) and then misses
+        some penetrations (torch cylinder against a leg box, found by this validator).
+        Here the warm start is switched off; without that switch a fresh
+        ``GeometryData`` is made per configuration.
+        """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        Qp = np.empty_like(Q)
-        Qp[:, self.idx] = Q
-        return self.robot.collides(Qp)
+        out = np.zeros(len(Q), dtype=bool)
+        geom = self.robot.geom
+        if len(geom.collisionPairs) == 0:
+            return out
+        gdata = self._gdata()
+        for n, q in enumerate(Q):
+            self.q_pin[self.idx] = q
+            g = gdata if gdata is not None else pin.GeometryData(geom)
+            out[n] = pin.computeCollisions(self.model, self.data, geom, g, self.q_pin, True)
+        return out
+
+    def _gdata(self) -> pin.GeometryData | None:
+        """A GeometryData without GJK warm start, or None if coal cannot switch it off."""
+        if getattr(self, "_gd", False) is False:
+            import warnings
+
+            gd = pin.GeometryData(self.robot.geom)
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    for req in gd.collisionRequests:
+                        req.enable_cached_gjk_guess = False
+                self._gd = gd
+            except AttributeError:  # pragma: no cover - other coal versions
+                self._gd = None
+        return self._gd
 
     # -- checks
 

@@ -255,3 +255,23 @@ def test_infeasible_and_bad_input(synth_map: ReachMap) -> None:
     p = pl.probability(np.array([[-0.8, 0.0, 0.0]]), [0, 0, 0.25])
     assert 0 < p[0] < 1
     assert geo.member(pl.regions.rm_spec(), np.array([-0.8, 0, 0]), np.zeros(2))[0]
+
+
+def test_map_replan_picks_flaming_poses_away_from_the_map_edge(synth_map: ReachMap) -> None:
+    reg = MapRegions(synth_map)
+    pl = CapmPlanner(reg)
+    start, troi, end = PROBLEMS[0]
+    plan = pl.plan(start, troi, end)
+    eroded = reg.eroded_rm(1)
+    assert eroded.map.manipulation.feasible.sum() < synth_map.manipulation.feasible.sum()
+    moved = 0
+    for m in MPOIModel().sample(np.random.default_rng(4), troi[:2], troi[2], 30):
+        run = pl.replan(plan, m)
+        full = lookup(synth_map.manipulation.x, synth_map.manipulation.y,
+                      synth_map.manipulation.feasible, world_to_body(run.flame_pose, m)[None])
+        assert full[0]
+        if not run.in_place:
+            moved += 1
+            em = eroded.map.manipulation
+            assert lookup(em.x, em.y, em.feasible, world_to_body(run.flame_pose, m)[None])[0]
+    assert moved > 0

@@ -115,3 +115,23 @@ def test_grid_config_checks():
 def test_camera_config_rejects_fractional_pixels():
     with pytest.raises(ConfigError):
         CameraConfig.from_dict({"width": 10.5, "height": 5, "fx": 1, "fy": 1, "cx": 1, "cy": 1})
+
+
+def test_ground_blocks_the_arm(spot, spot_source):
+    """A configuration that puts the torch into the ground is a collision (checked on a
+    crouched variant, 0.2 m body height, where the torch can reach below the ground)."""
+    import dataclasses
+
+    from reachmap.kinematics import fk_batch
+
+    names = [o.name for o in spot.geom.geometryObjects]
+    assert "ground" in names and "ground" not in spot.body_boxes.names
+    low = build_robot(spot_source.urdf_text,
+                      dataclasses.replace(spot_source.config, body_height=0.2))
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(low.chain.lower, low.chain.upper, size=(4000, low.nq))
+    tips = fk_batch(low.chain, low.tool, Q)[:, 2, 3]
+    below = tips < -0.02
+    assert below.sum() > 10
+    assert low.collides(Q[below]).all()
+    assert not spot.collides(Q[below]).all()  # the same configurations are fine standing

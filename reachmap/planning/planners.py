@@ -66,6 +66,8 @@ class SearchConfig:
             this; the plan is then within gap_tol of the best candidate [energy units].
         chunk: Candidates evaluated exactly per branch-and-bound round [-].
         max_verify: Re-planning tries at most this many candidates with the verifier [-].
+        replan_margin_cells: Re-planning on maps picks the flaming pose in R_m eroded by this
+            many cells (nearest-cell membership is optimistic at the edge of the map) [-].
     """
 
     yaw_step_deg: float = 10.0
@@ -79,6 +81,7 @@ class SearchConfig:
     gap_tol: float = 0.02
     chunk: int = 64
     max_verify: int = 256
+    replan_margin_cells: int = 1
 
     def __post_init__(self) -> None:
         for k in ("yaw_step_deg", "decoupled_yaw_step_deg", "fine_yaw_step_deg",
@@ -97,6 +100,9 @@ class SearchConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"search: {k} must be an integer >= 1, got {v!r}")
+        v = self.replan_margin_cells
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ConfigError(f"search: replan_margin_cells must be an integer >= 0, got {v!r}")
 
 
 def _pose_dict(p: np.ndarray | None) -> dict[str, float] | None:
@@ -271,15 +277,15 @@ class _Planner:
         return self.regions.rm_annulus() if self._fast else self.regions.rm_radial_range()
 
     def _two_leg(self, starts: np.ndarray, end: np.ndarray, target: np.ndarray, forced: bool,
-                 include_start: bool, exact_ties: bool, yaw_from_start: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 include_start: bool, exact_ties: bool, yaw_from_start: bool = True,
+                 regions: Regions | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Best middle pose in R_m(target) for each start (m, 3): values, first legs, poses.
 
         With beta = 0 the middle pose is the optimum over R_m's annulus with a continuous yaw
         (closed form plus a yaw search); where no yaw makes it a member, and with beta > 0,
         the discrete search of ``_search`` (boundary and segment candidates on the yaw grid).
         """
-        reg = self.regions
+        reg = self.regions if regions is None else regions
         power, beta, gamma = self._cp
         starts = np.ascontiguousarray(starts, dtype=np.float64)
         tx, ty = float(target[0]), float(target[1])
@@ -422,8 +428,10 @@ class _Planner:
         rejected = 0 if verify is None or not bool(in_rm(self.regions, x1, m)[0]) else 1
         y1, y3, add = self._yaw_sets(float(x1[2]), float(xm[2]))
         reg = self.regions
+        if hasattr(reg, "eroded_rm"):  # flaming poses away from the optimistic map edge
+            reg = reg.eroded_rm(self.search.replan_margin_cells)
         rmin, rmax = reg.rm_radial_range()
-        vals, _, poses = self._two_leg(x1[None, :], xm, m, True, False, True)
+        vals, _, poses = self._two_leg(x1[None, :], xm, m, True, False, True, regions=reg)
         if not np.isfinite(vals[0]):
             raise InfeasibleProblem("R_m", "R_m(MPOI) has no candidate body pose")
         if verify is None:
@@ -447,7 +455,7 @@ class _Planner:
                                  v, plan.c0 + v, True, rejected)
             rejected += 1
         # and then every cell of R_m(MPOI) on the yaw grid
-        allp = candidates_rm(self.regions, m, y3)
+        allp = candidates_rm(reg, m, y3)
         cl = self.cost.cost(x1, allp, forced_move=True) + self.cost.cost(allp, xm)
         for k in np.argsort(cl, kind="stable")[: self.search.max_verify]:
             if bool(verify(allp[k], m)):

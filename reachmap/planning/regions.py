@@ -19,6 +19,7 @@ body position ``X_b = T - R(yaw) p_B`` that puts the world target T at p_B.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Callable
@@ -178,6 +179,7 @@ class MapRegions:
         self._ro_cache: dict[int, tuple[tuple, np.ndarray, np.ndarray]] = {}
         self._p_cache: OrderedDict[tuple, ProbabilityGrid] = OrderedDict()
         self._cache_size = int(cache_size)
+        self._eroded: dict[int, MapRegions] = {}
 
     # -- radius and layers
     def check_radius(self, r: float) -> None:
@@ -284,6 +286,27 @@ class MapRegions:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         t_wb = np.array([[c, -s, 0, pose[0]], [s, c, 0, pose[1]], [0, 0, 1, 0], [0, 0, 0, 1]])
         return t_wb @ t_bc
+
+    def eroded_rm(self, cells: int) -> MapRegions:
+        """The same regions with R_m eroded by ``cells`` cells (4-neighbour), cached; self
+        when cells <= 0 or when nothing would remain. Used to choose flaming poses away
+        from the map's edge, where nearest-cell membership is optimistic."""
+        if cells <= 0:
+            return self
+        hit = self._eroded.get(cells)
+        if hit is None:
+            f = np.asarray(self.map.manipulation.feasible, dtype=bool)
+            for _ in range(cells):
+                f = f & ~_boundary_mask(f)
+            if not f.any():
+                hit = self
+            else:
+                man = dataclasses.replace(self.map.manipulation, feasible=f)
+                hit = MapRegions(dataclasses.replace(self.map, manipulation=man),
+                                 camera_pose_fn=self.camera_pose_fn, cache_size=1)
+                hit._ro_cache = self._ro_cache
+            self._eroded[cells] = hit
+        return hit
 
     def describe(self) -> dict[str, Any]:
         o = self.map.observation

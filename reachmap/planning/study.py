@@ -118,7 +118,7 @@ def place(center: np.ndarray, length: float, theta_s: float,
 class RingVerifier:
     """The geometric ring test rm_in <= |X_b - X| <= rm_out as a verifier (picklable)."""
 
-    __name__ = "ring_geometry"
+    label = "ring_geometry"
 
     def __init__(self, regions: RingRegions) -> None:
         self.rm_in, self.rm_out = regions.rm_in, regions.rm_out
@@ -131,7 +131,7 @@ class RingVerifier:
 class GridMembershipVerifier:
     """FALLBACK ONLY: R_m grid membership (nearest cell), not the arm's IK (picklable)."""
 
-    __name__ = "grid_membership_FALLBACK_not_IK"
+    label = "grid_membership_FALLBACK_not_IK"
 
     def __init__(self, regions: Regions) -> None:
         self.regions = regions
@@ -156,7 +156,7 @@ def default_verifier(regions: Regions) -> tuple[Verifier, str]:
     map's witnesses); the grid-membership fallback only when that robot cannot be rebuilt
     (for example the synthetic test map), labelled as such."""
     if isinstance(regions, RingRegions):
-        return ring_verifier(regions), RingVerifier.__name__
+        return ring_verifier(regions), RingVerifier.label
     why = "not a map"
     if isinstance(regions, MapRegions):
         if not regions.map.urdf_text:
@@ -169,7 +169,7 @@ def default_verifier(regions: Regions) -> tuple[Verifier, str]:
                 return epmc_verifier(robot, regions.map), "epmc_ik"
             except (ImportError, ReachmapError) as err:
                 why = " ".join(str(err).split())
-    return grid_membership_verifier(regions), f"{GridMembershipVerifier.__name__} ({why})"
+    return grid_membership_verifier(regions), f"{GridMembershipVerifier.label} ({why})"
 
 
 @dataclass
@@ -360,7 +360,8 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
     if verify is None:
         verify, label = default_verifier(regions)
     else:
-        label = verifier_label or getattr(verify, "__name__", "custom")
+        label = verifier_label or getattr(verify, "label", None) or getattr(
+            verify, "__name__", "custom")
     sc = make_scenarios(cfg, mpoi)
     planners = {a: make_planner(a, regions, cost=cost, mpoi=mpoi, search=search)
                 for a in algorithms}
