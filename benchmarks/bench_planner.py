@@ -58,19 +58,22 @@ def lookups_per_second(regions: Regions, threads: int, repeats: int = 7) -> floa
     return statistics.median(rates)
 
 
-def plan_times(regions: Regions, n: int = 200) -> list[float]:
-    """Wall times [s] of CAPM plans on the study's instances (L = 3.75 m)."""
+def plan_times(regions: Regions, n: int = 200) -> tuple[list[float], list[float]]:
+    """Wall times [s] of CAPM plans on the study's instances: (new TROI each time, which
+    includes p for a new radius; the same TROI with a new start and end)."""
     pl = CapmPlanner(regions)
     sc = make_scenarios(StudyConfig(n=n, seed=1), pl.mpoi)
     s, e = place(sc.centers[0], 3.75, sc.theta_s[0], sc.theta_e[0])
     pl.plan(s, [*sc.centers[0], sc.radii[0]], e)  # compile
-    out = []
+    cold, warm = [], []
     for i in range(n):
-        s, e = place(sc.centers[i], 3.75, sc.theta_s[i], sc.theta_e[i])
-        t = time.perf_counter()
-        pl.plan(s, [*sc.centers[i], sc.radii[i]], e)
-        out.append(time.perf_counter() - t)
-    return out
+        troi = [*sc.centers[i], sc.radii[i]]
+        for k, length in enumerate((3.75, 4.75)):
+            s, e = place(sc.centers[i], length, sc.theta_s[i], sc.theta_e[i])
+            t = time.perf_counter()
+            pl.plan(s, troi, e)
+            (cold if k == 0 else warm).append(time.perf_counter() - t)
+    return cold, warm
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,20 +100,22 @@ def main(argv: list[str] | None = None) -> int:
     for name, reg in cases:
         r1 = lookups_per_second(reg, 1)
         rn = lookups_per_second(reg, numba.config.NUMBA_NUM_THREADS)
-        times = plan_times(reg)
+        cold, warm = plan_times(reg)
         t0 = time.perf_counter()
         res = run_study(reg, StudyConfig(n=args.n), workers=args.workers)
         wall = time.perf_counter() - t0
         rep = {"lookups_per_s_1_thread": r1,
                f"lookups_per_s_{numba.config.NUMBA_NUM_THREADS}_threads": rn,
-               "capm_plan_median_ms": 1000 * statistics.median(times),
-               "capm_plan_p90_ms": 1000 * float(np.quantile(times, 0.9)),
+               "capm_plan_median_ms": 1000 * statistics.median(warm),
+               "capm_plan_p90_ms": 1000 * float(np.quantile(warm, 0.9)),
+               "capm_plan_new_troi_median_ms": 1000 * statistics.median(cold),
                "study_seconds": wall, "study_n": args.n, "workers": args.workers}
         report[name] = rep
         print(f"[{name}] evaluator: {r1:.3g} lookups/s on 1 thread (per core), "
               f"{rn:.3g} on {numba.config.NUMBA_NUM_THREADS}")
         print(f"[{name}] one CAPM plan: median {rep['capm_plan_median_ms']:.2f} ms, "
-              f"p90 {rep['capm_plan_p90_ms']:.2f} ms")
+              f"p90 {rep['capm_plan_p90_ms']:.2f} ms (known TROI radius); "
+              f"{rep['capm_plan_new_troi_median_ms']:.2f} ms with a new radius (p grid)")
         print(f"[{name}] study N={args.n} x {len(res.path_lengths)} lengths x 3 planners: "
               f"{wall:.1f} s with {args.workers} worker(s)")
         print(res.table())

@@ -14,6 +14,7 @@ the arm, torch or camera below the ground.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import coal
@@ -48,7 +49,7 @@ class RobotModel:
     """
 
     config: RobotConfig
-    urdf_text: str
+    urdf_text: str = field(repr=False)
     model: pin.Model
     geom: pin.GeometryModel
     chain: Chain
@@ -58,6 +59,7 @@ class RobotModel:
     tool_axis: np.ndarray
     body_boxes: BodyBoxes
     excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
+    _coll: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def nq(self) -> int:
@@ -88,12 +90,17 @@ class RobotModel:
         q = np.atleast_2d(q)
         return np.all((q >= self.chain.lower - tol) & (q <= self.chain.upper + tol), axis=1)
 
-    def collides(self, Q: np.ndarray, threads: int = 0) -> np.ndarray:
+    def collides(self, Q: np.ndarray) -> np.ndarray:
         """Whether each configuration is in collision (coal, through Pinocchio).
+
+        Runs ``pin.computeCollisions`` configuration by configuration (about 15 us each)
+        on a GeometryData whose GJK warm start is disabled (:func:`geometry_data`): coal's
+        cached guess from the previous configuration was measured to miss about 1 in
+        30,000 collisions here (pin 4.1, coal 3.0), and so does
+        ``pin.computeCollisionsInParallel``, which is therefore not used.
 
         Args:
             Q: configurations [rad], shape (n, nq).
-            threads: worker threads (0: all cores).
 
         Returns:
             bool, shape (n,).
@@ -103,23 +110,17 @@ class RobotModel:
         out = np.zeros(n, dtype=bool)
         if n == 0 or len(self.geom.collisionPairs) == 0:
             return out
-        import os
-
-        nt = threads or (os.cpu_count() or 1)
-        if n < 64 or nt == 1:
-            data = self.model.createData()
-            gdata = pin.GeometryData(self.geom)
-            for s in range(n):
-                out[s] = pin.computeCollisions(self.model, data, self.geom, gdata, Q[s], True)
-            return out
-        pool = pin.GeometryPool(self.model, self.geom, nt)
-        res = pin.computeCollisionsInParallel(nt, pool, np.asfortranarray(Q.T), True, False)
-        return np.asarray(res, dtype=bool).reshape(n)
+        if self._coll is None:
+            self._coll = (self.model.createData(), geometry_data(self.geom))
+        data, gdata = self._coll
+        for s in range(n):
+            out[s] = pin.computeCollisions(self.model, data, self.geom, gdata, Q[s], True)
+        return out
 
     def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
         """Names of the geometry pairs in collision at q (for diagnostics)."""
         data = self.model.createData()
-        gdata = pin.GeometryData(self.geom)
+        gdata = geometry_data(self.geom)
         pin.computeCollisions(self.model, data, self.geom, gdata, np.asarray(q, float), False)
         out = []
         for k, cp in enumerate(self.geom.collisionPairs):
@@ -127,6 +128,18 @@ class RobotModel:
                 out.append((self.geom.geometryObjects[cp.first].name,
                             self.geom.geometryObjects[cp.second].name))
         return out
+
+
+def geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
+    """GeometryData with coal's GJK warm start disabled, so each query is independent of the
+    previous one (the cached guess made coal miss real collisions)."""
+    gdata = pin.GeometryData(geom)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for req in gdata.collisionRequests:
+            req.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+            req.enable_cached_gjk_guess = False
+    return gdata
 
 
 def _frame_id(model: pin.Model, name: str) -> int:
@@ -217,7 +230,7 @@ def _setup_collision_pairs(model: pin.Model, geom: pin.GeometryModel) -> list[tu
         geom.addCollisionPair(pin.CollisionPair(i, j))
     # drop pairs already in contact at the reference configuration
     q_ref = 0.5 * (model.lowerPositionLimit + model.upperPositionLimit)
-    data, gdata = model.createData(), pin.GeometryData(geom)
+    data, gdata = model.createData(), geometry_data(geom)
     pin.computeCollisions(model, data, geom, gdata, q_ref, False)
     excluded = []
     keep = []

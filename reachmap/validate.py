@@ -349,7 +349,11 @@ class _Checker:
         return ids[-1]
 
     def _boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Body-fixed collision boxes in B from Pinocchio's geometry placements."""
+        """Body-fixed collision boxes in B, from Pinocchio's geometry placements.
+
+        Boxes whose top is at or below the ground (a ground slab) are left out: they
+        cannot hide the ground.
+        """
         import coal
 
         geom = self.robot.geom
@@ -359,8 +363,12 @@ class _Checker:
         Ts, halves = [], []
         for g, o in enumerate(geom.geometryObjects):
             if o.parentJoint == 0 and isinstance(o.geometry, coal.Box):
-                Ts.append((self.T_B_root * gdata.oMg[g]).homogeneous)
-                halves.append(np.asarray(o.geometry.halfSide, dtype=float))
+                T = (self.T_B_root * gdata.oMg[g]).homogeneous
+                half = np.asarray(o.geometry.halfSide, dtype=float)
+                if T[2, 3] + np.abs(T[2, :3]) @ half <= 1e-9:
+                    continue  # entirely below the ground (a ground slab): cannot occlude
+                Ts.append(T)
+                halves.append(half)
         if not Ts:
             return np.zeros((0, 4, 4)), np.zeros((0, 3))
         return np.array(Ts), np.array(halves)

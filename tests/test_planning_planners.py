@@ -275,3 +275,29 @@ def test_map_replan_picks_flaming_poses_away_from_the_map_edge(synth_map: ReachM
             em = eroded.map.manipulation
             assert lookup(em.x, em.y, em.feasible, world_to_body(run.flame_pose, m)[None])[0]
     assert moved > 0
+
+
+def test_annulus_two_leg_matches_brute_force() -> None:
+    """The closed-form inner optimum (fast path) against a dense search of the annulus."""
+    from numba import njit
+
+    from reachmap.planning._search import _annulus_point
+
+    @njit(cache=False)
+    def call(a, b, rlo, rhi):  # noqa: ANN001, ANN202
+        return _annulus_point(a[0], a[1], b[0], b[1], 0.0, 0.0, rlo, rhi, 1)
+
+    rng = np.random.default_rng(8)
+    rr, th = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 2 * np.pi, 1441))
+    for _ in range(60):
+        a, b = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2)
+        rlo = rng.uniform(0, 0.4)
+        rhi = rlo + rng.uniform(0.1, 0.6)
+        v, x, y = call(a, b, rlo, rhi)
+        rad = rlo + (rhi - rlo) * rr.ravel()
+        pts = np.column_stack([rad * np.cos(th.ravel()), rad * np.sin(th.ravel())])
+        brute = (np.hypot(*(pts - a).T) + np.hypot(*(pts - b).T)).min()
+        assert v <= brute + 1e-5 and v >= brute - 0.01  # the grid is coarser than the optimum
+        assert rlo - 1e-9 <= math.hypot(x, y) <= rhi + 1e-9
+        assert math.hypot(x - a[0], y - a[1]) + math.hypot(x - b[0], y - b[1]) == \
+            pytest.approx(v, abs=1e-9)

@@ -135,3 +135,11 @@ def test_ground_blocks_the_arm(spot, spot_source):
     assert below.sum() > 10
     assert low.collides(Q[below]).all()
     assert not spot.collides(Q[below]).all()  # the same configurations are fine standing
+
+
+def test_collision_answer_does_not_depend_on_the_previous_query(spot, rng):
+    """coal's cached GJK guess made answers depend on query order; reachmap disables it."""
+    Q = rng.uniform(spot.chain.lower, spot.chain.upper, size=(3000, spot.nq))
+    batch = spot.collides(Q)
+    single = np.array([spot.collides(q[None])[0] for q in Q[::-1]])[::-1]
+    assert np.array_equal(batch, single)

@@ -149,8 +149,8 @@ def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: f
     """(min, argmin angle) over X on the circle |X - T| = rad of |A - X| + |X - B|.
 
     When A and B are outside the circle the minimiser lies on the shorter arc between their
-    directions (9 samples there), otherwise 32 samples around the circle; then golden-section
-    steps in the bracket of the best sample.
+    directions (5 samples there), otherwise 32 samples around the circle; then 14
+    golden-section steps in the bracket of the best sample.
     """
     best = np.inf
     bphi = 0.0
@@ -161,7 +161,7 @@ def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: f
     if da > rad and db > rad:
         # both outside: the optimum lies on the shorter arc between their directions
         span = (pb_ - pa + math.pi) % (2.0 * math.pi) - math.pi
-        n = 9
+        n = 5
         for k in range(n):
             phi = pa + span * k / (n - 1)
             v = _circle_f(ax, ay, bx, by, tx, ty, rad, phi)
@@ -185,7 +185,7 @@ def _circle_two_leg(ax: float, ay: float, bx: float, by: float, tx: float, ty: f
     d = lo + g * (hi - lo)
     fc = _circle_f(ax, ay, bx, by, tx, ty, rad, c)
     fd = _circle_f(ax, ay, bx, by, tx, ty, rad, d)
-    for _ in range(20):
+    for _ in range(14):
         if fc < fd:
             hi = d
             d = c

@@ -247,11 +247,13 @@ class StudyResult:
             for x, y, e in zip(self.path_lengths, c, self.eta_bc(), strict=True):
                 ax.annotate(f"$\\eta_{{bc}}$={e:.3f}", (x, y), textcoords="offset points",
                             xytext=(0, -16), ha="center", fontsize=8)
+            ax.margins(x=0.06, y=0.12)
         p = self.params
         cm = p["cost_model"]
         ax.set_xlabel("path length L [m]")
         ax.set_ylabel("Avg(c) [energy units]")
-        ax.set_title(f"Table II study on {p['regions']['kind']}: N={p['n']}, seed={p['seed']}, "
+        where = p["regions"].get("robot") or p["regions"]["kind"]
+        ax.set_title(f"Table II study on {where}: N={p['n']}, seed={p['seed']}, "
                      f"{cm['metric']} d, $\\gamma$={cm['gamma']:g}, $\\beta$={cm['beta']:g}, "
                      f"$\\Sigma$={p['mpoi_model']['sigma2']}·I, "
                      f"trunc={p['mpoi_model']['truncation']}",
