@@ -65,11 +65,14 @@ class BuildConfig:
     roll_variants: int = 12  # tool-roll angles tried for each EPMC solution
     restarts_m: int = 16  # random restarts tried on every R_m frontier cell
     restarts_o: int = 8  # random restarts tried on every R_o frontier cell
-    closure_restarts_m: int = 64  # closure pass: restarts on every R_m border cell
+    closure_restarts_m: int = 128  # closure pass: restarts on every R_m border cell
     closure_iters_m: int = 150  # closure pass: LM iterations for R_m
-    closure_restarts_o: int = 24  # closure pass: restarts on every R_o border cell
+    closure_restarts_o: int = 8  # closure pass: restarts on every R_o border cell
     closure_iters_o: int = 30  # closure pass: ascent iterations for R_o
-    closure_perturb: int = 16  # closure pass: perturbed copies of the best neighbour (R_o: half)
+    closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
+    closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
+    closure_perturb_o: int = 32  # closure: perturbed copies of the best neighbour (R_o)
+    closure_sigma_o: float = 0.1  # their standard deviation [rad] (escapes local optima)
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
@@ -135,11 +138,13 @@ class _Flood:
                  solve: Callable[[np.ndarray, np.ndarray], IKResult],
                  collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int,
                  extra: Callable[[np.ndarray], np.ndarray] | None = None,
-                 limits: tuple[np.ndarray, np.ndarray] | None = None, perturb: int = 0):
+                 limits: tuple[np.ndarray, np.ndarray] | None = None, perturb: int = 0,
+                 perturb_sigma: float = 0.4):
         self.shape = shape
         self.extra = extra
         self.limits = limits
         self.perturb = perturb
+        self.perturb_sigma = perturb_sigma
         self.solve = solve
         self.collide = collide
         self.max_seeds = max_seeds
@@ -155,15 +160,35 @@ class _Flood:
             return np.zeros(0, bool)
         res = self.solve(cells, seeds)
         self.layer.solves += int(np.isfinite(seeds[:, :, 0]).sum())
-        ok = res.ok.copy()
-        if self.collide is not None and ok.any():
-            col = self.collide(res.q[ok])
-            ok[ok] = ~col
-        qual = np.where(ok, res.quality, -np.inf)
-        best = np.argmax(qual, axis=1)
-        rows = np.arange(len(cells))
-        bq = qual[rows, best]
         i, j = cells[:, 0], cells[:, 1]
+        rows = np.arange(len(cells))
+        qual = np.where(res.ok, res.quality, -np.inf)
+        if self.collide is None:
+            best = np.argmax(qual, axis=1)
+        else:
+            # collision checks are the serial part: check candidates best-first, one round
+            # per rank, and only for cells that would improve
+            order = np.argsort(-qual, axis=1, kind="stable")
+            best = np.full(len(cells), -1)
+            pending = np.isfinite(qual[rows, order[:, 0]]) & (
+                qual[rows, order[:, 0]] > self.layer.quality[i, j])
+            for rank in range(qual.shape[1]):
+                idx = np.nonzero(pending)[0]
+                if len(idx) == 0:
+                    break
+                cand = order[idx, rank]
+                valid = np.isfinite(qual[idx, cand]) & (
+                    qual[idx, cand] > self.layer.quality[i[idx], j[idx]])
+                pending[idx[~valid]] = False
+                idx, cand = idx[valid], cand[valid]
+                if len(idx) == 0:
+                    break
+                free = ~self.collide(res.q[idx, cand])
+                best[idx[free]] = cand[free]
+                pending[idx[free]] = False
+            qual = np.where(best[:, None] >= 0, qual, -np.inf)
+            best = np.maximum(best, 0)
+        bq = qual[rows, best]
         better = bq > self.layer.quality[i, j]
         new = better & ~self.layer.feasible[i, j]
         ib, jb = i[better], j[better]
@@ -229,7 +254,8 @@ class _Flood:
                 # collision-free solutions are thin sets next to colliding ones
                 rng = np.random.default_rng(len(cells))
                 lo, hi = self.limits
-                P = nbr[:, :1] + rng.normal(0.0, 0.4, (len(cells), self.perturb, nbr.shape[2]))
+                P = nbr[:, :1] + rng.normal(0.0, self.perturb_sigma,
+                                            (len(cells), self.perturb, nbr.shape[2]))
                 parts.append(np.clip(P, lo, hi))
             seeds = np.concatenate(parts, axis=1)
             solve, self.solve = self.solve, strong or self.solve
@@ -458,7 +484,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         t0 = time.perf_counter()
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
                     _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
-                    (lo, hi), cfg.closure_perturb)
+                    (lo, hi), cfg.closure_perturb_m, cfg.closure_sigma_m)
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
@@ -490,7 +516,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                                         good=cfg.view_good)
 
             fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds, seeds_o, (lo, hi),
-                        cfg.closure_perturb // 2)
+                        cfg.closure_perturb_o, cfg.closure_sigma_o)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)

@@ -185,6 +185,7 @@ class WitnessReport:
             boxes, task thresholds in ``config_json`` vs the TOML); each one fails the
             report.
         seconds: wall time [s].
+        dense_ring: boundary samples of the extra occlusion test (0: not run).
     """
 
     robot: str
@@ -194,6 +195,7 @@ class WitnessReport:
     observation: MapWitnessStats
     provenance: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    dense_ring: int = 0
 
     @property
     def ok(self) -> bool:
@@ -671,7 +673,7 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
         if "pointing" in stats.worst:
             stats.worst["pointing"]["units"] = "deg"
     return WitnessReport(m.robot, m.robot_sha256, do_coll, sm, so, prov,
-                         time.perf_counter() - t0)
+                         time.perf_counter() - t0, int(dense_ring))
 
 
 def _provenance(m: ReachMap, ck: _Checker) -> list[str]:
@@ -1100,8 +1102,8 @@ def _print_report(path: str, wr: WitnessReport, fn: FNReport | None,
         print(f"  witnesses {s.name}: {s.passed}/{s.checked} pass"
               + (f", {s.failed} FAIL {s.failed_by_check}" if s.failed else ""))
         print(f"    worst margins: {_fmt_worst(s)}")
-    if wr.observation.checked:
-        print(f"    dense occlusion test (128 boundary samples, not a failure): "
+    if wr.observation.checked and wr.dense_ring > 0:
+        print(f"    dense occlusion test ({wr.dense_ring} boundary samples, not a failure): "
               f"{wr.observation.occluded_dense} of {wr.observation.passed} views hidden")
     print(f"  re-check time {wr.seconds:.1f} s")
     if fn is not None:
@@ -1127,7 +1129,7 @@ def cmd_validate(a: argparse.Namespace) -> int:
 
     m = load_map(a.map, force=a.force)
     ck = _Checker(m)
-    wr = recheck_witnesses(m)
+    wr = recheck_witnesses(m, dense_ring=a.dense_ring)
     fn = (estimate_false_negatives(m, a.samples, a.seed, a.restarts, _checker=ck)
           if a.samples > 0 else None)
     pw = (estimate_search_power(m, a.power, a.seed, a.restarts, _checker=ck)
@@ -1161,7 +1163,8 @@ class _One(argparse.Action):
 
 
 def add_subparsers(sub: Any) -> None:
-    """Register ``reachmap validate MAP [--samples N] [--seed S] [--restarts R] ...``."""
+    """Register ``reachmap validate MAP [--samples N] [--seed S] [--restarts R] [--power N]
+    [--dense-ring N] [--json] [--force]``."""
     from .cli import nonneg_int, positive_int
 
     v = sub.add_parser(
@@ -1179,6 +1182,9 @@ def add_subparsers(sub: Any) -> None:
                    help="random restarts per searched cell")
     v.add_argument("--power", action=_One, type=nonneg_int, default=0,
                    help="also measure the search's power on N hidden feasible border cells")
+    v.add_argument("--dense-ring", action=_One, type=nonneg_int, default=0,
+                   help="also count views hidden under an occlusion test with N boundary "
+                        "samples (e.g. 128; reported, not failed)")
     v.add_argument("--json", action="store_true", help="print the report as JSON")
     v.add_argument("--force", action="store_true",
                    help="load despite a schema-version mismatch")

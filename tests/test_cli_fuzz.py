@@ -116,6 +116,7 @@ KINDS: dict[tuple[str, str], str] = {
     ("validate", "--seed"): "nonneg_int",
     ("validate", "--restarts"): "pos_int",
     ("validate", "--power"): "nonneg_int",
+    ("validate", "--dense-ring"): "nonneg_int",
     ("plan", "--start"): "tuple3",
     ("plan", "--end"): "tuple3",
     ("plan", "--troi"): "tuple3_pos_last",

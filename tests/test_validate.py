@@ -80,7 +80,8 @@ def clean_report(small_map):
 
 @pytest.fixture(scope="module")
 def clean_map(small_map, clean_report):
-    """small_map without the witnesses that fail the re-check (see the xfail below)."""
+    """small_map without any witness that fails the re-check (none, since the collision
+    fix; kept so that the exact-count tests below stay about what they plant)."""
     mf, mq, mqual = (a.copy() for a in (small_map.manipulation.feasible,
                                         small_map.manipulation.q,
                                         small_map.manipulation.quality))
@@ -128,11 +129,9 @@ def test_every_witness_of_a_real_map_passes_the_kinematic_checks(small_map, clea
     json.dumps(rep.to_dict())
 
 
-@pytest.mark.xfail(strict=False, reason="RobotModel.collides reuses GeometryData with coal's "
-                   "GJK warm start (enable_cached_gjk_guess) and misses some torch/leg "
-                   "penetrations, so the builder can keep a colliding witness; see "
-                   "docs/validation.md")
 def test_every_witness_of_a_real_map_is_collision_free(clean_report):
+    """Failed before commit 2912a4b: RobotModel.collides reused GeometryData with coal's GJK
+    warm start and the builder kept witnesses in collision (docs/validation.md, bug 1)."""
     fails = clean_report.manipulation.failures + clean_report.observation.failures
     assert clean_report.ok, [f.describe() for f in fails]
 
