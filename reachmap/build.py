@@ -69,6 +69,7 @@ class BuildConfig:
     closure_iters_m: int = 150  # closure pass: LM iterations for R_m
     closure_restarts_o: int = 8  # closure pass: restarts on every R_o border cell
     closure_iters_o: int = 30  # closure pass: ascent iterations for R_o
+    closure_es_o: int = 0  # closure pass: (1+1)-ES evaluations after a failed ascent (0: off)
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
     closure_perturb_o: int = 32  # closure: perturbed copies of the best neighbour (R_o)
@@ -320,12 +321,17 @@ def _stage_path(ckpt: Path, name: str) -> Path:
 
 
 def _save_stage(ckpt: Path, name: str, layer: _Layer) -> None:
+    """Write one layer's checkpoint atomically (temporary file, fsync, rename)."""
     tmp = ckpt / f".{name}.tmp.npz"
-    np.savez(tmp, feasible=layer.feasible, q=layer.q, quality=layer.quality,
-             stats=np.array([layer.solves, layer.seconds]))
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, _stage_path(ckpt, name))
+    try:
+        np.savez(tmp, feasible=layer.feasible, q=layer.q, quality=layer.quality,
+                 stats=np.array([layer.solves, layer.seconds]))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, _stage_path(ckpt, name))
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise ReachmapError(f"cannot write checkpoint {tmp}: {err.strerror or err}") from err
 
 
 def _load_stage(ckpt: Path, name: str, shape, nq: int) -> _Layer | None:
@@ -453,10 +459,22 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     # ----- R_m
     roll = tool_roll_joints(robot)
 
-    def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters
-                ) -> IKResult:
+    # aim offsets for the closure: the pointing tolerance lets the axis pass up to
+    # d tan(tol) beside the MPOI; aiming 80% of that at eps_max in 8 directions reaches
+    # cells that the exact point-at cannot
+    e_aim = 0.8 * task.eps_max * math.tan(math.radians(task.pointing_tol_deg))
+    ang = np.arange(8) * np.pi / 4
+    aim_off = np.concatenate([np.zeros((1, 3)), np.stack(
+        [e_aim * np.cos(ang), e_aim * np.sin(ang), np.zeros(8)], 1)], 0)
+
+    def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters,
+                aim: bool = False) -> IKResult:
         tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
-        res = solve_pointat_batch(robot, tg, seeds, max_iter=iters)
+        aims = None
+        if aim:  # cycle the aim offsets over the seeds of each cell
+            k = np.arange(seeds.shape[1]) % len(aim_off)
+            aims = tg[:, None, :] + aim_off[k][None, :, :]
+        res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, aims=aims)
         if len(roll) == 0 or not res.ok.any():
             return res
         # Joints that spin the tool about its axis leave EPMC unchanged but not collisions
@@ -490,7 +508,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         fl.attempt(c0, s0)
         fl.run(lambda n: report("R_m", 0, f"{n} cells"))
         pool_m = Q[: cfg.closure_restarts_m]
-        fl.close(lambda c, sd: solve_m(c, sd, cfg.closure_iters_m), pool_m,
+        fl.close(lambda c, sd: solve_m(c, sd, cfg.closure_iters_m, aim=True), pool_m,
                  lambda n: report("R_m", 0, f"{n} cells (closure)"))
         lay_m = fl.layer
         lay_m.seconds = time.perf_counter() - t0
@@ -531,7 +549,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             def strong_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
                 d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
                 return solve_view_batch(robot, d, seeds, max_iter=cfg.closure_iters_o,
-                                        good=cfg.view_good)
+                                        good=cfg.view_good, es_evals=cfg.closure_es_o)
 
             fl.close(strong_o, Q[: cfg.closure_restarts_o],
                      lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells (closure)"))
@@ -555,6 +573,12 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     config = robot.config.to_dict()
     config["grid"] = grid.to_dict()
     config["build"] = cfg.to_dict()
+    config["collision_model"] = {
+        "pairs": len(robot.geom.collisionPairs) if cfg.collision else 0,
+        "ground_slab": True, "gjk_warm_start": False,
+        "excluded_in_contact_at_reference": [list(p) for p in robot.excluded_pairs],
+        "occlusion_boxes": list(robot.body_boxes.names),
+    }
     extra = {
         "seconds_total": time.perf_counter() - t_start,
         "seconds_manipulation": lay_m.seconds,

@@ -22,6 +22,25 @@ DEFAULT_MAP_DIR = Path("maps")
 # ------------------------------------------------------------------ argument parsing
 
 
+class ReachmapParser(argparse.ArgumentParser):
+    """argparse with one-line errors and no silent ``--opt=--``.
+
+    * ``error`` prints a single line ``reachmap SUBCOMMAND: error: ...`` (no usage block)
+      and exits with code 2.
+    * Python's argparse turns ``--opt=--`` into an empty list without calling the option's
+      type; that is refused as a missing argument.
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+    def _get_values(self, action: argparse.Action, arg_strings: list[str]):  # type: ignore
+        if arg_strings == ["--"] and action.option_strings and action.nargs is None:
+            raise argparse.ArgumentError(action, "expected one argument")
+        return super()._get_values(action, arg_strings)
+
+
+
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
     try:
@@ -53,7 +72,12 @@ def positive_int(text: str) -> int:
 
 
 def _writable_target(path: Path) -> None:
-    """Fail early (before a long build) when the output cannot be written."""
+    """Fail early (before a long build) when the output cannot be written: a probe file is
+    created and removed in the output folder (``os.access`` says yes to root on /proc)."""
+    import tempfile
+
+    if not str(path) or str(path) in (".", ".."):
+        raise InputError("output path is empty")
     d = path.parent if str(path.parent) else Path(".")
     if path.exists() and path.is_dir():
         raise InputError(f"output path {path} is a directory")
@@ -64,10 +88,14 @@ def _writable_target(path: Path) -> None:
             raise InputError(f"cannot create output folder {d}: {err.strerror or err}") from err
     if not d.is_dir():
         raise InputError(f"output folder {d} is not a directory")
-    if not os.access(d, os.W_OK | os.X_OK):
-        raise InputError(f"output folder {d} is not writable")
     if path.suffix not in (".h5", ".hdf5"):
         raise InputError(f"output file {path} must end in .h5 or .hdf5")
+    try:
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".reachmap-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise InputError(f"output folder {d} is not writable: {err.strerror or err}") from err
 
 
 # ------------------------------------------------------------------------ commands
@@ -133,7 +161,9 @@ def cmd_build(a: argparse.Namespace) -> int:
 
     robot = a.robot or DEFAULT_ROBOT
     name = Path(robot).stem if robot.endswith(".toml") else robot
-    out = Path(a.out) if a.out else DEFAULT_MAP_DIR / f"{name}.h5"
+    out = Path(a.out) if a.out is not None else DEFAULT_MAP_DIR / f"{name}.h5"
+    if a.out is not None and not a.out.strip():
+        raise InputError("--out: empty path")
     m = build_map_file(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
                        a.r_min, a.r_max, a.r_step, progress=not a.no_progress)
     _print_summary(m, out)
@@ -248,7 +278,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ReachmapParser(
         prog="reachmap",
         description="Inverse-reachability maps (R_o for the close-up view, R_m for the tool) "
                     "and CAPM planning for mobile manipulators.")

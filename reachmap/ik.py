@@ -6,8 +6,8 @@
   tool axis from the tip must be the target, d free in [eps_min, eps_max]; DLS on the
   3-D error in (q, d) with a null-space pull towards mid-range joints;
 * camera view (:func:`solve_view_batch`, for NSV): gradient ascent of a soft minimum of the
-  normalised NSV margins (coverage margin / r, (area ratio - delta) / delta) and of the
-  joint-limit margin, from each seed.
+  normalised NSV margins (coverage margin / r, (area ratio - delta) / delta) plus a small
+  multiple of the joint-limit margin, from each seed.
 
 Every batch function takes several seeds per target (``seeds`` of shape (n, s, nq); rows
 with NaN are skipped), runs the solver from each, and returns every seed's result, so the
@@ -236,9 +236,9 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
 
 
 @nb.njit(cache=True, parallel=True)
-def _pointat_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
-                   lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, max_iter, tol,
-                   lam, k_null, qout, ok, quality, aux):
+def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot, base_pos,
+                   support, lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, max_iter,
+                   tol, lam, k_null, qout, ok, quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
         qtmp = np.empty(nj)
@@ -254,7 +254,7 @@ def _pointat_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, base
                 aux[i, j, 1] = np.nan
                 continue
             _pointat_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
-                         support, lower, upper, fj, fR, fp, tax, targets[i], eps_min, eps_max,
+                         support, lower, upper, fj, fR, fp, tax, aims[i, j], eps_min, eps_max,
                          max_iter, tol, lam, k_null, qtmp)
             qout[i, j, :] = qtmp
             _fk(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
@@ -291,17 +291,22 @@ def _view_objective(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
     g3 = _jl_margin(q, lower, upper)
     if g1 < -10.0:
         g1 = -10.0
-    m = min(g1, g2, g3)
-    f = m - tau * math.log(math.exp(-(g1 - m) / tau) + math.exp(-(g2 - m) / tau)
-                           + math.exp(-(g3 - m) / tau))
+    # soft minimum of the two NSV margins; the joint-limit margin only nudges (a full
+    # share in the minimum would pull an outstretched arm back from the far boundary)
+    m = min(g1, g2)
+    f = m - tau * math.log(math.exp(-(g1 - m) / tau) + math.exp(-(g2 - m) / tau))
+    f += 0.05 * g3
     return f, cov, ratio, g3
 
 
 @nb.njit(cache=True)
 def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR, fp,
               fx, fy, cx, cy, w, h, xc, yc, r, delta, box_T, box_half, n_ring, max_iter,
-              good, qout, out):
+              good, es_evals, qout, out):
     """Ascent from q0; keeps the best NSV-feasible, unoccluded iterate.
+
+    If the ascent ends infeasible and ``es_evals`` > 0, a (1+1) evolution strategy with a
+    deterministic generator (seeded by the disc centre) continues on the exact minimum.
 
     Writes qout (best q) and out = (quality, coverage margin, area ratio, feasible flag).
     Stops early once the quality reaches ``good``.
@@ -312,7 +317,7 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
     T = np.eye(4)
     q = q0.copy()
     _clamp(q, lower, upper)
-    tau = 0.02
+    tau = 0.002  # must be well below the margins at the boundary (a few mm)
     grad = np.empty(nj)
     qt = np.empty(nj)
     best_q = q.copy()
@@ -371,6 +376,39 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             step *= 0.4
         if not improved:
             break
+    if not found and es_evals > 0:
+        # (1+1) evolution strategy on the exact min of the NSV margins, from the ascent's end
+        # point: the feasible set at the boundary is a thin sliver that a first-order ascent
+        # of a smoothed minimum tends to straddle
+        sigma = 0.02
+        cur = min(cov / r, (ratio - delta) / delta if ratio != np.inf else -1.0)
+        seed_state = 12345 + int(1e6 * abs(xc)) + int(1e3 * abs(yc))
+        for _ in range(es_evals):
+            for k in range(nj):
+                seed_state = (1103515245 * seed_state + 12345) % 2147483648
+                u1 = (seed_state + 0.5) / 2147483648.0
+                seed_state = (1103515245 * seed_state + 12345) % 2147483648
+                u2 = (seed_state + 0.5) / 2147483648.0
+                qt[k] = q[k] + sigma * math.sqrt(-2.0 * math.log(u1)) * math.cos(6.283185307 * u2)
+            _clamp(qt, lower, upper)
+            f2, c2, r2, j2 = _view_objective(qt, parent, rot, pos, axis, jtype, base_rot,
+                                             base_pos, lower, upper, fj, fR, fp, fx, fy, cx,
+                                             cy, w, h, xc, yc, r, delta, tau, oR, op, T)
+            m2 = min(c2 / r, (r2 - delta) / delta if r2 != np.inf else -1.0)
+            if m2 > cur:
+                q[:] = qt
+                cur = m2
+                cov, ratio, jl = c2, r2, j2
+                sigma = min(sigma * 1.5, 0.2)
+                if m2 >= 0.0:
+                    best = min(m2, jl)
+                    best_q[:] = q
+                    best_cov = cov
+                    best_ratio = ratio
+                    found = True
+                    break
+            else:
+                sigma = max(sigma * 0.9, 1e-4)
     if found:
         # the occlusion test is the expensive part: run it once, on the kept iterate
         _fk(best_q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
@@ -387,7 +425,7 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
 @nb.njit(cache=True, parallel=True)
 def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
                 fj, fR, fp, fx, fy, cx, cy, w, h, delta, box_T, box_half, n_ring, max_iter,
-                good, qout, ok, quality, aux):
+                good, es_evals, qout, ok, quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
         qtmp = np.empty(nj)
@@ -402,7 +440,8 @@ def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos,
                 continue
             _view_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                       upper, fj, fR, fp, fx, fy, cx, cy, w, h, discs[i, 0], discs[i, 1],
-                      discs[i, 2], delta, box_T, box_half, n_ring, max_iter, good, qtmp, out)
+                      discs[i, 2], delta, box_T, box_half, n_ring, max_iter, good, es_evals,
+                      qtmp, out)
             qout[i, j, :] = qtmp
             aux[i, j, 0] = out[1]
             aux[i, j, 1] = out[2]
@@ -524,20 +563,28 @@ def _alloc(n: int, s: int, nq: int):
 
 def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarray, *,
                         max_iter: int = 60, tol: float = 1e-4, lam: float = 1e-3,
-                        k_null: float = 0.01) -> IKResult:
+                        k_null: float = 0.01, aims: np.ndarray | None = None) -> IKResult:
     """EPMC IK: tool tip at distance d in [eps_min, eps_max] from the target, axis through it.
 
     Args:
         robot: the robot (its task thresholds give the band and the pointing tolerance).
-        targets: MPOI positions in B [m], shape (n, 3).
+        targets: MPOI positions in B [m], shape (n, 3); acceptance is judged against them.
         seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
+        aims: optional points the axis is steered through instead, (n, s, 3) [m]: an aim a
+            few mm beside the MPOI uses the pointing tolerance to reach a little further.
     """
     t = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, t.shape[0])
+    if aims is None:
+        a = np.ascontiguousarray(np.broadcast_to(t[:, None, :], (s.shape[0], s.shape[1], 3)))
+    else:
+        a = np.ascontiguousarray(np.asarray(aims, dtype=np.float64))
+        if a.shape != (s.shape[0], s.shape[1], 3):
+            raise ValueError(f"aims must have shape {(s.shape[0], s.shape[1], 3)}, got {a.shape}")
     task = robot.config.task
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
-    _pointat_batch(s, t, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
+    _pointat_batch(s, t, a, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
                    robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min, task.eps_max,
                    math.radians(task.pointing_tol_deg), max_iter, tol, lam, k_null,
                    q, ok, qual, aux)
@@ -545,7 +592,8 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
 
 
 def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
-                     max_iter: int = 40, good: float = 0.25, n_ring: int = 32) -> IKResult:
+                     max_iter: int = 40, good: float = 0.25, n_ring: int = 32,
+                     es_evals: int = 0) -> IKResult:
     """NSV IK: a camera pose that covers the disc with area ratio >= delta, unoccluded.
 
     Args:
@@ -553,6 +601,7 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
         discs: TROI discs (x, y, r) in B [m], shape (n, 3).
         seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
         good: stop the ascent once the quality reaches this value.
+        es_evals: evaluations of the (1+1)-ES fallback after an infeasible ascent (0: off).
     """
     d = np.ascontiguousarray(np.asarray(discs, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, d.shape[0])
@@ -563,7 +612,8 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
     _view_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
                 robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
                 float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
-                np.ascontiguousarray(bb.half), n_ring, max_iter, good, q, ok, qual, aux)
+                np.ascontiguousarray(bb.half), n_ring, max_iter, good, es_evals, q, ok, qual,
+                aux)
     return IKResult(q, ok, qual, aux)
 
 

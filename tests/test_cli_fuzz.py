@@ -319,33 +319,24 @@ def _type(cmd: str, opt: str):
 
 
 def _known(cmd: str, opt: str, v: str) -> bool:
-    """Known failures, tested (as xfail) on their own below, not in the generic tests."""
+    """Values tested on their own below (they were bugs once), not in the generic tests."""
     return v == "--" or (cmd, opt, v) == ("simulate", "--rings", "")
 
 
-_DD = ("Python 3.11's argparse turns '--opt=--' into the value [] without calling the "
-       "option's type: reachmap.cli.main must reject list values of single-value options "
-       "(see docs/validation.md)")
-
-
-@pytest.mark.parametrize(("cmd", "opt"), [
-    pytest.param(c, o, marks=() if c == "validate" or (_type(c, o) is None and c != "simulate")
-                 else pytest.mark.xfail(strict=False, reason=_DD))
-    for c, o in _fuzz_targets()])
+@pytest.mark.parametrize(("cmd", "opt"), _fuzz_targets())
 def test_double_dash_value(cmd, opt):
+    """Python 3.11's argparse turns '--opt=--' into [] without calling the option's type;
+    reachmap's parser refuses it (this was a bug, fixed in cli.ReachmapParser)."""
     assert_rejected(cmd, opt, "--", _argv(cmd, opt, "--"))
 
 
-@pytest.mark.xfail(strict=False, reason="planning.commands._simulate tests 'if args.rings' "
-                   "(truthiness): an empty --rings is silently replaced by the default rings")
 def test_empty_rings_for_simulate():
+    """An empty --rings was once silently replaced by the default rings."""
     assert_rejected("simulate", "--rings", "", _argv("simulate", "--rings", ""))
 
 
-@pytest.mark.xfail(strict=False, reason="cli.cmd_build tests 'if a.out' (truthiness): "
-                   "--out '' silently means maps/ROBOT.h5, which would overwrite the "
-                   "default map")
 def test_empty_out_for_build():
+    """--out '' once silently meant maps/ROBOT.h5, which would overwrite the default map."""
     TRIED[("build", "--out")] += 1
     rc, err = run_cli(["build", "--out", "", "--no-progress"])
     assert rc == 2 and "RUN STARTED" not in err, err

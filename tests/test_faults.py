@@ -391,10 +391,8 @@ def test_full_disk_during_build_keeps_the_good_map(full_disk_build):
     assert ok and same_map(load_map(good), load_map(good))
 
 
-@pytest.mark.xfail(strict=False, reason="build._save_stage lets the OSError of a failed "
-                   "checkpoint write escape as a traceback (exit 1) and leaves "
-                   "'.manipulation.tmp.npz' behind; see docs/validation.md")
 def test_full_disk_during_build_is_a_clean_error(full_disk_build):
+    """A failed checkpoint write is a one-line error (exit 2), no temp file left."""
     good, _, r = full_disk_build
     assert r.returncode == 2, r.stderr[-500:]
     one_line(r.stderr)
@@ -460,9 +458,6 @@ def test_unwritable_output_fails_before_any_build_work(case, tmp_path, no_build,
     tally("refused")
 
 
-@pytest.mark.xfail(strict=False, reason="cli._writable_target trusts os.access(), which is "
-                   "true for root on /proc and /sys: the whole build runs before save_map "
-                   "fails; see docs/validation.md")
 @pytest.mark.parametrize("out", ["/proc/reachmap-test.h5", "/sys/reachmap-test.h5"])
 def test_unwritable_special_fs_fails_before_build(out, no_build, capsys):
     rc = main(["build", "--out", out, "--no-progress"])

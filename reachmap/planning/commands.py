@@ -167,9 +167,9 @@ def _models(args: argparse.Namespace) -> tuple[CostModel, MPOIModel]:
 
 
 def _regions(args: argparse.Namespace) -> Regions:
-    if args.rings and args.map:
+    if args.rings is not None and args.map:
         raise InputError("give either --map or --rings, not both")
-    if args.rings:
+    if args.rings is not None:
         v = parse_numbers(args.rings, 4, "--rings", "RO_IN,RO_OUT,RM_IN,RM_OUT")
         if min(v) < 0:
             raise InputError(f"--rings: radii must be >= 0, got {args.rings!r}")
@@ -276,9 +276,9 @@ def _simulate(args: argparse.Namespace) -> int:
         raise InputError("--n and --workers must be >= 1 and --seed >= 0")
     cost, mpoi = _models(args)
     if args.regions == "rings":
-        regions: Regions = _regions(args) if args.rings else default_rings()
+        regions: Regions = _regions(args) if args.rings is not None else default_rings()
     else:
-        if args.rings:
+        if args.rings is not None:
             raise InputError("--regions maps takes --map, not --rings")
         regions = _regions(args)
     res = run_study(regions, StudyConfig(n=args.n, seed=args.seed), cost=cost, mpoi=mpoi,
