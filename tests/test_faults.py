@@ -103,8 +103,11 @@ def interrupt_after_checkpoint(out: Path, sig: int, timeout: float = 240.0
                                ) -> tuple[int, str, list[str]]:
     """Start a CLI build, send ``sig`` as soon as its first layer checkpoint exists."""
     ckpt = out.with_name(out.name + ".partial")
+    # A child inherits an ignored SIGINT from a backgrounded parent (CI runners, `cmd &`),
+    # and Python then installs no KeyboardInterrupt handler: restore the default.
     p = subprocess.Popen(build_cmd(out), cwd=REPO, env=ENV, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     try:
         while True:

@@ -263,7 +263,7 @@ def test_planted_false_negatives_are_found(small_map):
     """After clearing every border cell, every candidate is a planted false negative (its
     builder witness passes the re-check): the estimator must report a high rate."""
     m2, rm, ro = _cleared(small_map)
-    rep = V.estimate_false_negatives(m2, samples=12, seed=3, restarts=8)
+    rep = V.estimate_false_negatives(m2, samples=12, seed=3, restarts=16)
     for res, planted in ((rep.manipulation, rm), (rep.observation, ro)):
         assert res.sampled == 12
         assert all(planted[c] for c in res.sampled_cells)  # candidates = planted cells
