@@ -1342,8 +1342,6 @@ def add_subparsers(sub: Any) -> None:
 
     The region, cost and MPOI options are those of ``reachmap plan`` / ``simulate``.
     """
-    from .planning.energy import METRICS
-    from .planning.expectation import TRUNCATIONS
 
     p = sub.add_parser(
         "plot", help="draw a figure: regions (Fig. 4), types (Fig. 5), plan, simulation "
@@ -1384,15 +1382,9 @@ def add_subparsers(sub: Any) -> None:
                                                  "acts from")
     g.add_argument("--algorithms", default="abc", type=_alg_list,
                    help="planners to draw, a subset of abc (default abc)")
-    g = p.add_argument_group("cost and MPOI model (plan, simulation)")
-    g.add_argument("--metric", choices=METRICS, default="euclidean",
-                   help="translation term of d: ||dX|| (default) or ||dX||^2")
-    g.add_argument("--gamma", type=float, default=2.0, help="weight of d in c (default 2)")
-    g.add_argument("--beta", type=float, default=0.0, help="weight of the yaw term of d")
-    g.add_argument("--sigma2", type=float, default=None,
-                   help="MPOI variance per axis [m^2] (default: r_w, paper V-A)")
-    g.add_argument("--truncation", choices=TRUNCATIONS, default="troi",
-                   help="truncate the MPOI Gaussian to the TROI disc (default) or not")
+    from .planning.commands import add_model_options
+
+    add_model_options(p, "cost and MPOI model (plan, simulation)")
     p.set_defaults(func=_cmd_plot)
 
 

@@ -79,8 +79,9 @@ def _one_line(err: BaseException) -> str:
 
 
 # ------------------------------------------------------------------------ options
-def _add_model_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("cost and MPOI model")
+def add_model_options(p: argparse.ArgumentParser, title: str = "cost and MPOI model") -> None:
+    """The cost-model and MPOI-model options shared by plan, prob, simulate and plot."""
+    g = p.add_argument_group(title)
     g.add_argument("--metric", choices=METRICS, default="euclidean",
                    help="translation term of d: ||dX|| (default) or ||dX||^2 (paper, literal)")
     g.add_argument("--gamma", type=float, default=2.0, help="weight of d in c (default 2)")
@@ -125,7 +126,7 @@ def add_subparsers(subparsers: Any) -> None:
     p.add_argument("--end", required=True, metavar="x,y,yaw", help="end body pose")
     p.add_argument("--algorithm", choices=("a", "b", "c"), default="c",
                    help="a: deterministic, b: decoupled, c: CAPM (default)")
-    _add_model_options(p)
+    add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_plan)
 
@@ -135,7 +136,7 @@ def add_subparsers(subparsers: Any) -> None:
     _add_region_options(p)
     p.add_argument("--body", required=True, metavar="x,y,yaw", help="body pose")
     p.add_argument("--troi", required=True, metavar="x,y,r", help="TROI centre and radius")
-    _add_model_options(p)
+    add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_prob)
 
@@ -151,7 +152,7 @@ def add_subparsers(subparsers: Any) -> None:
                    help="with --regions maps: the synthetic test map (NOT a robot)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--out", metavar="DIR", help="write study.json, table.txt, study.png")
-    _add_model_options(p)
+    add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_simulate)
 
