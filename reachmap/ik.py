@@ -592,7 +592,7 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
 
 
 def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
-                     max_iter: int = 40, good: float = 0.25, n_ring: int = 32,
+                     max_iter: int = 40, good: float = 0.25, n_ring: int = 128,
                      es_evals: int = 0) -> IKResult:
     """NSV IK: a camera pose that covers the disc with area ratio >= delta, unoccluded.
 
