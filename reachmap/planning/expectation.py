@@ -137,40 +137,47 @@ class MPOIModel:
         }
 
 
+@njit(cache=True, inline="always")
+def _p_one(spec: tuple, px: float, py: float, pyaw: float, tx: float, ty: float,
+           nodes: np.ndarray) -> float:
+    """p for one pose: fraction of the nodes u_k (m, 2) with the pose in R_m(T + u_k)."""
+    m = nodes.shape[0]
+    kind, x0, y0, inv_h, f, ri2, ro2 = spec
+    c = math.cos(pyaw)
+    s = math.sin(pyaw)
+    dx = tx - px
+    dy = ty - py
+    bx0 = c * dx + s * dy
+    by0 = -s * dx + c * dy
+    cnt = 0
+    for q in range(m):
+        ux = nodes[q, 0]
+        uy = nodes[q, 1]
+        bx = bx0 + c * ux + s * uy
+        by = by0 - s * ux + c * uy
+        if kind == 0:
+            ti = (bx - x0) * inv_h + 0.5
+            tj = (by - y0) * inv_h + 0.5
+            if ti >= 0.0 and tj >= 0.0:
+                i = int(ti)
+                j = int(tj)
+                if i < f.shape[0] and j < f.shape[1] and f[i, j] != 0:
+                    cnt += 1
+        else:
+            d2 = bx * bx + by * by
+            if ri2 <= d2 <= ro2:
+                cnt += 1
+    return cnt / m
+
+
 @njit(parallel=True, cache=True)
 def _p_kernel(spec: tuple, poses: np.ndarray, tx: float, ty: float,
               nodes: np.ndarray) -> np.ndarray:
     """p for each pose (n, 3): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k)."""
     n = poses.shape[0]
-    m = nodes.shape[0]
     out = np.empty(n)
-    kind, x0, y0, inv_h, f, ri2, ro2 = spec
     for k in prange(n):
-        c = math.cos(poses[k, 2])
-        s = math.sin(poses[k, 2])
-        dx = tx - poses[k, 0]
-        dy = ty - poses[k, 1]
-        bx0 = c * dx + s * dy
-        by0 = -s * dx + c * dy
-        cnt = 0
-        for q in range(m):
-            ux = nodes[q, 0]
-            uy = nodes[q, 1]
-            bx = bx0 + c * ux + s * uy
-            by = by0 - s * ux + c * uy
-            if kind == 0:
-                ti = (bx - x0) * inv_h + 0.5
-                tj = (by - y0) * inv_h + 0.5
-                if ti >= 0.0 and tj >= 0.0:
-                    i = int(ti)
-                    j = int(tj)
-                    if i < f.shape[0] and j < f.shape[1] and f[i, j] != 0:
-                        cnt += 1
-            else:
-                d2 = bx * bx + by * by
-                if ri2 <= d2 <= ro2:
-                    cnt += 1
-        out[k] = cnt / m
+        out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
     return out
 
 
@@ -179,35 +186,9 @@ def _p_kernel_serial(spec: tuple, poses: np.ndarray, tx: float, ty: float,
                      nodes: np.ndarray) -> np.ndarray:
     """Serial twin of :func:`_p_kernel` for small batches."""
     n = poses.shape[0]
-    m = nodes.shape[0]
     out = np.empty(n)
-    kind, x0, y0, inv_h, f, ri2, ro2 = spec
     for k in range(n):
-        c = math.cos(poses[k, 2])
-        s = math.sin(poses[k, 2])
-        dx = tx - poses[k, 0]
-        dy = ty - poses[k, 1]
-        bx0 = c * dx + s * dy
-        by0 = -s * dx + c * dy
-        cnt = 0
-        for q in range(m):
-            ux = nodes[q, 0]
-            uy = nodes[q, 1]
-            bx = bx0 + c * ux + s * uy
-            by = by0 - s * ux + c * uy
-            if kind == 0:
-                ti = (bx - x0) * inv_h + 0.5
-                tj = (by - y0) * inv_h + 0.5
-                if ti >= 0.0 and tj >= 0.0:
-                    i = int(ti)
-                    j = int(tj)
-                    if i < f.shape[0] and j < f.shape[1] and f[i, j] != 0:
-                        cnt += 1
-            else:
-                d2 = bx * bx + by * by
-                if ri2 <= d2 <= ro2:
-                    cnt += 1
-        out[k] = cnt / m
+        out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
     return out
 
 
