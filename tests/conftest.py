@@ -55,3 +55,13 @@ def small_map_file(small_map, tmp_path_factory):
 @pytest.fixture()
 def rng():
     return np.random.default_rng(12345)
+
+
+def report_line(pytestconfig, line: str) -> None:
+    """Print a summary line in pytest's terminal output, outside output capturing."""
+    tr = pytestconfig.pluginmanager.get_plugin("terminalreporter")
+    cap = pytestconfig.pluginmanager.get_plugin("capturemanager")
+    if tr is not None and cap is not None:
+        with cap.global_and_fixture_disabled():
+            tr.write_line("")
+            tr.write_line(line)

@@ -23,6 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from conftest import report_line
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,12 +45,7 @@ def _summary(pytestconfig):
     line = (f"CLI fuzz: {total} bad inputs tried, {ok} rejected with exit code 2 and a clear "
             f"message, {total - ok} not ({', '.join(bad) or '-'}); by command: "
             f"{', '.join(f'{c} {n}' for c, n in sorted(by_cmd.items()))}")
-    tr = pytestconfig.pluginmanager.get_plugin("terminalreporter")
-    cap = pytestconfig.pluginmanager.get_plugin("capturemanager")
-    if tr is not None and cap is not None:
-        with cap.global_and_fixture_disabled():
-            tr.write_line("")
-            tr.write_line(line)
+    report_line(pytestconfig, line)
     path = os.environ.get("REACHMAP_FUZZ_SUMMARY")
     if path:
         Path(path).write_text(json.dumps({"total": total, "rejected": ok,

@@ -23,6 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import report_line
 
 from reachmap import mapio
 from reachmap.cli import main
@@ -46,12 +47,7 @@ def _summary(pytestconfig):
     line = (f"fault injection: {TALLY['injected']} faults injected, "
             f"{TALLY['refused']} refused with a clear error, {TALLY['harmless']} harmless "
             f"(map intact / identical), {TALLY['lost_or_wrong']} lost or wrong maps")
-    tr = pytestconfig.pluginmanager.get_plugin("terminalreporter")
-    cap = pytestconfig.pluginmanager.get_plugin("capturemanager")
-    if tr is not None and cap is not None:
-        with cap.global_and_fixture_disabled():
-            tr.write_line("")
-            tr.write_line(line)
+    report_line(pytestconfig, line)
     path = os.environ.get("REACHMAP_FAULT_SUMMARY")
     if path:
         Path(path).write_text(json.dumps(dict(TALLY), indent=2, sort_keys=True))

@@ -575,11 +575,72 @@ def two_leg_all(start: np.ndarray, end: np.ndarray, tx: float, ty: float, forced
     return poses[:n], vals[:n], firsts[:n]
 
 
+@njit(cache=True, inline="always")
+def _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
+                      end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu):
+    """Row i of :func:`_lower_bounds_par` (all yaws of point i); writes lb, c0, cu."""
+    px = pts[i, 0]
+    py = pts[i, 1]
+    for j in range(cy.shape[0]):
+        c = cy[j]
+        s = sy[j]
+        x = tx - (c * px - s * py)
+        y = ty - (s * px + c * py)
+        if fr > 0.0 and (x - fx) ** 2 + (y - fy) ** 2 > fr * fr:
+            lb[i, j] = np.inf
+            c0[i, j] = np.inf
+            cu[i, j] = np.inf
+            continue
+        e0 = (x - x0[0]) ** 2 + (y - x0[1]) ** 2
+        eu = (x - xm[0]) ** 2 + (y - xm[1]) ** 2
+        t0 = math.sqrt(e0)
+        dd = math.sqrt(eu)
+        if power == 2:
+            t0 = e0
+            tu = eu
+        else:
+            tu = dd
+        d0 = t0 + r0[j]
+        du = tu + rm[j]
+        v0 = (1.0 if d0 > 0.0 else 0.0) + gamma * d0
+        vu = (1.0 if du > 0.0 else 0.0) + gamma * du
+        dl1 = _dl(x, y, tx, ty, rmin, rmax)
+        if power == 1:
+            dlb = max(dd, dl1 + dlm)
+        else:
+            dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
+            dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
+        vl = 1.0 + end_move + gamma * (dlb + rl[j])
+        c0[i, j] = v0
+        cu[i, j] = vu
+        if use_p:
+            p = pvals[i]
+            lb[i, j] = v0 + p * vu + (1.0 - p) * vl
+        else:
+            lb[i, j] = v0 + vl
+
+
+@njit(cache=True, inline="always")
+def _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin, rmax, end_free):
+    """Per-yaw constants shared by every row."""
+    k = yaws.shape[0]
+    r0 = np.empty(k)
+    rm = np.empty(k)
+    rl = np.empty(k)
+    for j in range(k):
+        r0[j] = beta * _rot(x0[2], yaws[j])
+        rm[j] = beta * _rot(yaws[j], xm[2])
+        rl[j] = beta * _rot2_lb(yaws[j], xm[2])
+    end_move = 0.0 if end_free else 1.0
+    dlm = _dl(xm[0], xm[1], tx, ty, rmin, rmax)
+    return np.cos(yaws), np.sin(yaws), r0, rm, rl, end_move, dlm
+
+
 @njit(parallel=True, cache=True)
 def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
-                 x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
-                 gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
-                 fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
+                      gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
+                      fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower bound of the objective for each k1 candidate (point i in B, yaw j).
 
     The candidate is X1 = T - R(yaw_j) pts[i] with p = pvals[i]. Objective: ``c0 + c_l``
@@ -596,122 +657,30 @@ def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
     lb = np.empty((n, k))
     c0 = np.empty((n, k))
     cu = np.empty((n, k))
-    end_move = 0.0 if end_free else 1.0
-    dlm = _dl(xm[0], xm[1], tx, ty, rmin, rmax)
-    cy = np.cos(yaws)
-    sy = np.sin(yaws)
-    r0 = np.empty(k)
-    rm = np.empty(k)
-    rl = np.empty(k)
-    for j in range(k):
-        r0[j] = beta * _rot(x0[2], yaws[j])
-        rm[j] = beta * _rot(yaws[j], xm[2])
-        rl[j] = beta * _rot2_lb(yaws[j], xm[2])
+    cy, sy, r0, rm, rl, end_move, dlm = _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin,
+                                                            rmax, end_free)
     for i in prange(n):
-        px = pts[i, 0]
-        py = pts[i, 1]
-        for j in range(k):
-            c = cy[j]
-            s = sy[j]
-            x = tx - (c * px - s * py)
-            y = ty - (s * px + c * py)
-            if fr > 0.0 and (x - fx) ** 2 + (y - fy) ** 2 > fr * fr:
-                lb[i, j] = np.inf
-                c0[i, j] = np.inf
-                cu[i, j] = np.inf
-                continue
-            e0 = (x - x0[0]) ** 2 + (y - x0[1]) ** 2
-            eu = (x - xm[0]) ** 2 + (y - xm[1]) ** 2
-            t0 = math.sqrt(e0)
-            dd = math.sqrt(eu)
-            if power == 2:
-                t0 = e0
-                tu = eu
-            else:
-                tu = dd
-            d0 = t0 + r0[j]
-            du = tu + rm[j]
-            v0 = (1.0 if d0 > 0.0 else 0.0) + gamma * d0
-            vu = (1.0 if du > 0.0 else 0.0) + gamma * du
-            dl1 = _dl(x, y, tx, ty, rmin, rmax)
-            if power == 1:
-                dlb = max(dd, dl1 + dlm)
-            else:
-                dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
-                dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
-            vl = 1.0 + end_move + gamma * (dlb + rl[j])
-            c0[i, j] = v0
-            cu[i, j] = vu
-            if use_p:
-                p = pvals[i]
-                lb[i, j] = v0 + p * vu + (1.0 - p) * vl
-            else:
-                lb[i, j] = v0 + vl
+        _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
+                          end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu)
     return lb, c0, cu
 
 
 @njit(cache=True)
 def _lower_bounds_ser(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
-                 x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
-                 gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
-                 fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
+                      gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
+                      fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Serial twin of :func:`_lower_bounds_par`."""
     n = pts.shape[0]
     k = yaws.shape[0]
     lb = np.empty((n, k))
     c0 = np.empty((n, k))
     cu = np.empty((n, k))
-    end_move = 0.0 if end_free else 1.0
-    dlm = _dl(xm[0], xm[1], tx, ty, rmin, rmax)
-    cy = np.cos(yaws)
-    sy = np.sin(yaws)
-    r0 = np.empty(k)
-    rm = np.empty(k)
-    rl = np.empty(k)
-    for j in range(k):
-        r0[j] = beta * _rot(x0[2], yaws[j])
-        rm[j] = beta * _rot(yaws[j], xm[2])
-        rl[j] = beta * _rot2_lb(yaws[j], xm[2])
+    cy, sy, r0, rm, rl, end_move, dlm = _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin,
+                                                            rmax, end_free)
     for i in range(n):
-        px = pts[i, 0]
-        py = pts[i, 1]
-        for j in range(k):
-            c = cy[j]
-            s = sy[j]
-            x = tx - (c * px - s * py)
-            y = ty - (s * px + c * py)
-            if fr > 0.0 and (x - fx) ** 2 + (y - fy) ** 2 > fr * fr:
-                lb[i, j] = np.inf
-                c0[i, j] = np.inf
-                cu[i, j] = np.inf
-                continue
-            e0 = (x - x0[0]) ** 2 + (y - x0[1]) ** 2
-            eu = (x - xm[0]) ** 2 + (y - xm[1]) ** 2
-            t0 = math.sqrt(e0)
-            dd = math.sqrt(eu)
-            if power == 2:
-                t0 = e0
-                tu = eu
-            else:
-                tu = dd
-            d0 = t0 + r0[j]
-            du = tu + rm[j]
-            v0 = (1.0 if d0 > 0.0 else 0.0) + gamma * d0
-            vu = (1.0 if du > 0.0 else 0.0) + gamma * du
-            dl1 = _dl(x, y, tx, ty, rmin, rmax)
-            if power == 1:
-                dlb = max(dd, dl1 + dlm)
-            else:
-                dmid = _dl(0.5 * (x + xm[0]), 0.5 * (y + xm[1]), tx, ty, rmin, rmax)
-                dlb = max(0.5 * eu + 2.0 * dmid * dmid, dl1 * dl1 + dlm * dlm)
-            vl = 1.0 + end_move + gamma * (dlb + rl[j])
-            c0[i, j] = v0
-            cu[i, j] = vu
-            if use_p:
-                p = pvals[i]
-                lb[i, j] = v0 + p * vu + (1.0 - p) * vl
-            else:
-                lb[i, j] = v0 + vl
+        _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
+                          end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu)
     return lb, c0, cu
 
 
