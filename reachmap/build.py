@@ -62,22 +62,31 @@ class BuildConfig:
     n_samples: int = 200_000  # forward samples (before collision filtering)
     max_seeds: int = 8  # neighbour witnesses tried per frontier cell
     sample_seeds: int = 16  # nearest forward samples also tried per frontier cell
+    sample_seeds_next_o: int = 4  # ... in the R_o layers after the first (no restarts)
     roll_variants: int = 12  # tool-roll angles tried for each EPMC solution
     restarts_m: int = 16  # random restarts tried on every R_m frontier cell
     restarts_o: int = 8  # random restarts tried on every R_o frontier cell
     closure_restarts_m: int = 128  # closure pass: restarts on every R_m border cell
     closure_iters_m: int = 150  # closure pass: LM iterations for R_m
-    closure_restarts_o: int = 8  # closure pass: restarts on every R_o border cell
-    closure_iters_o: int = 30  # closure pass: ascent iterations for R_o
-    closure_es_o: int = 0  # closure pass: (1+1)-ES evaluations after a failed ascent (0: off)
+    closure_restarts_o: int = 0  # closure pass: restarts on every R_o border cell
+    closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
+    closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
+    closure_refine_seeds_o: int = 10  # ... from the first this many seeds of a border cell
+    closure_occlusion_seeds_o: int = 2  # ... of which this many hidden views are refined with
+    #                                     the body's clearance of the view rays as a margin
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
-    closure_perturb_o: int = 32  # closure: perturbed copies of the best neighbour (R_o)
-    closure_sigma_o: float = 0.1  # their standard deviation [rad] (escapes local optima)
+    collision_retries: int = 2  # closure: rounds from perturbed copies of colliding solutions
+    closure_perturb_o: int = 2  # closure: perturbed copies of the best neighbour (R_o)
+    closure_sigma_o: float = 0.05  # their standard deviation [rad] (escapes local optima)
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
     view_good: float = 0.05  # stop the NSV ascent at this quality
+    occlusion_ring: int = 128  # body-occlusion test: samples on the TROI boundary circle
+    backward_pass: bool = True  # retry R_o cells from the next radius' witnesses
+    view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
+    view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -132,6 +141,8 @@ def _group_seeds(cells: np.ndarray, Q: np.ndarray, per_cell: int, shape) -> tupl
     return np.stack([uniq // shape[1], uniq % shape[1]], 1), seeds
 
 
+
+
 class _Flood:
     """Continuation over one grid layer with a batch solver."""
 
@@ -140,8 +151,12 @@ class _Flood:
                  collide: Callable[[np.ndarray], np.ndarray] | None, max_seeds: int,
                  extra: Callable[[np.ndarray], np.ndarray] | None = None,
                  limits: tuple[np.ndarray, np.ndarray] | None = None, perturb: int = 0,
-                 perturb_sigma: float = 0.4):
+                 perturb_sigma: float = 0.4, collision_retries: int = 0,
+                 retry_sigma: float = 0.15, retry_copies: int = 4):
         self.shape = shape
+        self.collision_retries = collision_retries  # rounds for cells whose solutions collide
+        self.retry_sigma = retry_sigma  # perturbation of a colliding solution [rad]
+        self.retry_copies = retry_copies  # perturbed copies of each colliding solution
         self.extra = extra
         self.limits = limits
         self.perturb = perturb
@@ -153,10 +168,16 @@ class _Flood:
                             np.full(shape, -np.inf))
         self.seen = np.zeros(shape, np.int64)  # feasible-neighbour count at the last attempt
         self.extra_done = np.zeros(shape, bool)  # the fixed extra seeds were tried already
-        self.closed = np.zeros(shape, bool)  # the closure pool was tried already
+        # feasible-neighbour count when the closure last tried the cell (-1: never); a
+        # border cell is tried again once it has more feasible neighbours
+        self.closed_cnt = np.full(shape, -1, np.int64)
 
-    def attempt(self, cells: np.ndarray, seeds: np.ndarray) -> np.ndarray:
-        """Solve cells from seeds; keep improvements. Returns the newly feasible mask (m,)."""
+    def attempt(self, cells: np.ndarray, seeds: np.ndarray, retries: int = 0) -> np.ndarray:
+        """Solve cells from seeds; keep improvements. Returns the newly feasible mask (m,).
+
+        With ``retries`` > 0, a cell whose every valid solution collides is solved again
+        from perturbed copies of those solutions (up to ``retries`` rounds).
+        """
         if len(cells) == 0:
             return np.zeros(0, bool)
         res = self.solve(cells, seeds)
@@ -187,6 +208,8 @@ class _Flood:
                 free = ~self.collide(res.q[idx, cand])
                 best[idx[free]] = cand[free]
                 pending[idx[free]] = False
+            stuck = (best < 0) & res.ok.any(axis=1) & ~self.layer.feasible[i, j]
+            qual_ok = np.where(res.ok, res.quality, -np.inf)
             qual = np.where(best[:, None] >= 0, qual, -np.inf)
             best = np.maximum(best, 0)
         bq = qual[rows, best]
@@ -196,6 +219,23 @@ class _Flood:
         self.layer.feasible[ib, jb] = True
         self.layer.quality[ib, jb] = bq[better]
         self.layer.q[ib, jb] = res.q[rows[better], best[better]]
+        if self.collide is not None and retries > 0 and stuck.any():
+            # every solution found collides: the collision-free ones are often close by
+            # (a link grazing the body), so restart from perturbed copies of them
+            idx = np.nonzero(stuck)[0]
+            top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, :4]
+            base = res.q[idx[:, None], top]  # (m, 4, nq); NaN-free where ok
+            okb = np.isfinite(qual_ok[idx[:, None], top])
+            base[~okb] = np.nan
+            rng = np.random.default_rng(len(idx) * 7919 + retries)
+            c = self.retry_copies
+            P = base[:, :, None, :] + rng.normal(0.0, self.retry_sigma,
+                                                 base.shape[:2] + (c, base.shape[2]))
+            if self.limits is not None:
+                P = np.clip(P, *self.limits)
+            seeds2 = np.concatenate([base[:, :, None, :], P], axis=2).reshape(
+                len(idx), -1, base.shape[2])
+            new[idx] |= self.attempt(cells[idx], seeds2, retries - 1)
         return new
 
     def _neighbour_count(self) -> np.ndarray:
@@ -243,13 +283,17 @@ class _Flood:
 
     def _close(self, strong, pool, progress, rounds) -> None:
         for _ in range(rounds):
+            cnt = self._neighbour_count()
             cells = self.border()
-            cells = cells[~self.closed[cells[:, 0], cells[:, 1]]]
-            if len(cells) == 0 or len(pool) == 0:
+            ci, cj = cells[:, 0], cells[:, 1]
+            cells = cells[self.closed_cnt[ci, cj] < cnt[ci, cj]]
+            if len(cells) == 0:
                 return
-            self.closed[cells[:, 0], cells[:, 1]] = True
+            self.closed_cnt[cells[:, 0], cells[:, 1]] = cnt[cells[:, 0], cells[:, 1]]
             nbr = self.neighbour_seeds(cells)
-            parts = [nbr, np.broadcast_to(pool, (len(cells),) + pool.shape)]
+            parts = [nbr]
+            if len(pool):
+                parts.append(np.broadcast_to(pool, (len(cells),) + pool.shape))
             if self.perturb > 0 and self.limits is not None:
                 # local restarts around the best neighbour witness: near the body the
                 # collision-free solutions are thin sets next to colliding ones
@@ -261,7 +305,7 @@ class _Flood:
             seeds = np.concatenate(parts, axis=1)
             solve, self.solve = self.solve, strong or self.solve
             try:
-                new = self.attempt(cells, seeds)
+                new = self.attempt(cells, seeds, self.collision_retries)
             finally:
                 self.solve = solve
             if not new.any():
@@ -288,6 +332,28 @@ class _Flood:
                     self.attempt(rest, self.extra(rest))
             if progress is not None:
                 progress(int(self.layer.feasible.sum()))
+
+
+class _FreeCache:
+    """``robot.collides`` that remembers the configurations it found collision-free.
+
+    The first attempt of every R_o layer after the first re-offers the previous layer's
+    witnesses unchanged; they were checked already, so they are not checked again.
+    """
+
+    def __init__(self, collides: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.collides = collides
+        self.free: set[bytes] = set()
+
+    def __call__(self, Q: np.ndarray) -> np.ndarray:
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        keys = [row.tobytes() for row in Q]
+        todo = np.array([k not in self.free for k in keys], dtype=bool)
+        out = np.zeros(len(Q), dtype=bool)
+        if todo.any():
+            out[todo] = self.collides(Q[todo])
+            self.free.update(k for k, t, c in zip(keys, todo, out, strict=True) if t and not c)
+        return out
 
 
 class _SampleSeeds:
@@ -375,7 +441,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     Q = rng.uniform(lo, hi, size=(cfg.n_samples, nq))
     if cfg.collision:
         Q = Q[~robot.collides(Q)]
-    collide = robot.collides if cfg.collision else None
+    collide = _FreeCache(robot.collides) if cfg.collision else None
     restarts = Q[: max(cfg.restarts_m, cfg.restarts_o)].copy()  # collision-free, random
 
     # forward samples: flame axis hits, optical-axis hits
@@ -502,7 +568,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         t0 = time.perf_counter()
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
                     _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
-                    (lo, hi), cfg.closure_perturb_m, cfg.closure_sigma_m)
+                    (lo, hi), cfg.closure_perturb_m, cfg.closure_sigma_m,
+                    cfg.collision_retries)
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
@@ -521,6 +588,9 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     cells_o, okc_o = _cells_of(G, x, y)
     c_fs, s_fs = _group_seeds(cells_o[okc_o], Qo[okc_o], 1, shape)
     seeds_o = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds, restarts[: cfg.restarts_o])
+    # later layers start from the previous layer's witnesses: fewer fixed extra seeds (they
+    # are there for regions that appear at the larger radius, not connected to the last)
+    seeds_o_next = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds_next_o)
     for k, r in enumerate(radii):
         name = f"observation_{k:02d}"
         stage = f"R_o r={r:.2f}"
@@ -531,10 +601,14 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             def solve_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
                 d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
                 return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
-                                        good=cfg.view_good)
+                                        good=cfg.view_good,
+                                        refine_iters=cfg.view_refine_iters,
+                                        refine_seeds=cfg.view_refine_seeds,
+                                        occ_seeds=0, n_ring=cfg.occlusion_ring)
 
-            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds, seeds_o, (lo, hi),
-                        cfg.closure_perturb_o, cfg.closure_sigma_o)
+            fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds,
+                        seeds_o if k == 0 else seeds_o_next, (lo, hi),
+                        cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)
@@ -549,7 +623,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             def strong_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
                 d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
                 return solve_view_batch(robot, d, seeds, max_iter=cfg.closure_iters_o,
-                                        good=cfg.view_good, es_evals=cfg.closure_es_o)
+                                        good=cfg.view_good, refine_iters=cfg.closure_refine_o,
+                                        refine_seeds=cfg.closure_refine_seeds_o,
+                                        occ_seeds=cfg.closure_occlusion_seeds_o,
+                                        n_ring=cfg.occlusion_ring)
 
             fl.close(strong_o, Q[: cfg.closure_restarts_o],
                      lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells (closure)"))
@@ -559,6 +636,45 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 _save_stage(ckpt, name, lay)
         layers_o.append(lay)
         report(stage, 2 + k, f"{int(lay.feasible.sum())} feasible cells")
+
+    # ----- R_o backward pass: the layers were grown from the smaller radius up; a cell
+    # feasible at r[k+1] but not at r[k] (the outer border, where the area ratio binds,
+    # moves outwards with r) is retried from the r[k+1] witness, then grown and closed
+    for k in range(len(radii) - 2, -1, -1) if cfg.backward_pass else ():
+        name = f"observation_back_{k:02d}"
+        lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
+        if lay is None:
+            t0 = time.perf_counter()
+            r = float(radii[k])
+
+            def solve_b(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
+                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+                return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
+                                        good=cfg.view_good, refine_iters=cfg.closure_refine_o,
+                                        refine_seeds=cfg.closure_refine_seeds_o,
+                                        occ_seeds=cfg.closure_occlusion_seeds_o,
+                                        n_ring=cfg.occlusion_ring)
+
+            lay = layers_o[k]
+            fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
+                        collision_retries=cfg.collision_retries)
+            fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
+                              lay.solves, lay.seconds, lay.seconds_closure)
+            fl.seen = fl._neighbour_count()  # grow only where a new cell adds a neighbour
+            fl.closed_cnt = fl.seen.copy()  # the forward closure tried the border cells
+            up = layers_o[k + 1]
+            cells = np.argwhere(up.feasible & ~fl.layer.feasible)
+            if len(cells):
+                fl.attempt(cells, up.q[cells[:, 0], cells[:, 1]][:, None, :])
+                fl.run()
+                fl.close(None, np.zeros((0, nq)))
+            lay = fl.layer
+            lay.seconds += time.perf_counter() - t0
+            if ckpt:
+                _save_stage(ckpt, name, lay)
+        layers_o[k] = lay
+        report(f"R_o r={radii[k]:.2f} (from r={radii[k + 1]:.2f})", total,
+               f"{int(lay.feasible.sum())} feasible cells")
 
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         qual = np.where(lay.feasible, lay.quality, np.nan)

@@ -28,8 +28,8 @@ import numpy as np
 
 from .epmc import _epmc_margins
 from .kinematics import _fk, _frame_pose, _mv3, _point_jacobian, chain_args
-from .nsv import _nsv_margins
-from .occlusion import _view_blocked
+from .nsv import _area_ratio, _nsv_margins, _side_margin
+from .occlusion import _view_blocked, _view_clearance
 from .robot import RobotModel
 
 
@@ -300,13 +300,367 @@ def _view_objective(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
 
 
 @nb.njit(cache=True)
+def _pieces_at(T, fx, fy, cx, cy, w, h, xc, yc, r, delta, v):
+    """The five smooth NSV margins of the camera pose T (4, 4), written to v (5,); returns
+    their minimum.
+
+    v[0:4]: signed distance of the disc from the four frustum side lines on the ground,
+    divided by r; v[4]: (area ratio - delta) / delta (-1 when the disc straddles the
+    principal plane). Each is clipped to [-10, 10]. NSV holds iff the minimum is >= 0.
+    """
+    v[0] = _side_margin(T, fx, 0.0, cx, xc, yc, r) / r
+    v[1] = _side_margin(T, -fx, 0.0, w - cx, xc, yc, r) / r
+    v[2] = _side_margin(T, 0.0, fy, cy, xc, yc, r) / r
+    v[3] = _side_margin(T, 0.0, -fy, h - cy, xc, yc, r) / r
+    ratio = _area_ratio(T, fx, fy, cx, cy, w, h, xc, yc, r)
+    v[4] = -1.0 if ratio == np.inf else (ratio - delta) / delta
+    m = np.inf
+    for i in range(5):
+        if v[i] > 10.0:
+            v[i] = 10.0
+        elif v[i] < -10.0:
+            v[i] = -10.0
+        if v[i] < m:
+            m = v[i]
+    return m
+
+
+@nb.njit(cache=True)
+def _view_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, fx, fy,
+                 cx, cy, w, h, xc, yc, r, delta, oR, op, T, v):
+    """:func:`_pieces_at` of the camera pose at q (FK into oR, op and T)."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return _pieces_at(T, fx, fy, cx, cy, w, h, xc, yc, r, delta, v)
+
+
+@nb.njit(cache=True)
+def _pieces_jacobian(oR, op, axis, jtype, parent, fj, T, fx, fy, cx, cy, w, h, xc, yc, r,
+                     delta, v, G, Jp):
+    """Forward differences G (5, nj) of the five margins along each joint's motion, and the
+    camera centre's Jacobian Jp (3, nj) [m/rad].
+
+    The camera pose T (4, 4) and the joint frames oR, op come from the FK at q (done by
+    :func:`_view_pieces`, which also wrote v); joint k's motion of the camera is applied
+    to T directly (first order in the step), so no FK is repeated.
+    """
+    nj = oR.shape[0]
+    Tp = np.eye(4)
+    vt = np.empty(5)
+    wv = np.empty(3)
+    for k in range(nj):
+        for i in range(5):
+            G[i, k] = 0.0
+        Jp[0, k] = Jp[1, k] = Jp[2, k] = 0.0
+    k = fj
+    hk = 1e-7
+    while k >= 0:
+        _mv3(oR[k], axis[k], wv)
+        if jtype[k] == 0:
+            dx = T[0, 3] - op[k, 0]
+            dy = T[1, 3] - op[k, 1]
+            dz = T[2, 3] - op[k, 2]
+            Jp[0, k] = wv[1] * dz - wv[2] * dy
+            Jp[1, k] = wv[2] * dx - wv[0] * dz
+            Jp[2, k] = wv[0] * dy - wv[1] * dx
+            for c in range(3):
+                Tp[c, 3] = T[c, 3] + hk * Jp[c, k]
+            for c in range(3):  # R + h [w]x R
+                Tp[0, c] = T[0, c] + hk * (wv[1] * T[2, c] - wv[2] * T[1, c])
+                Tp[1, c] = T[1, c] + hk * (wv[2] * T[0, c] - wv[0] * T[2, c])
+                Tp[2, c] = T[2, c] + hk * (wv[0] * T[1, c] - wv[1] * T[0, c])
+        else:
+            for c in range(3):
+                Tp[0, c] = T[0, c]
+                Tp[1, c] = T[1, c]
+                Tp[2, c] = T[2, c]
+            for c in range(3):
+                Jp[c, k] = wv[c]
+                Tp[c, 3] = T[c, 3] + hk * wv[c]
+        _pieces_at(Tp, fx, fy, cx, cy, w, h, xc, yc, r, delta, vt)
+        for i in range(5):
+            G[i, k] = (vt[i] - v[i]) / hk
+        k = parent[k]
+
+
+@nb.njit(cache=True)
+def _minmax_step(v, G, mu, d):
+    """Proximal max-min step: d = argmax_d min_i (v_i + G_i d) - |d|^2 / (2 mu).
+
+    Solved through its dual, min over the simplex of lam.v + mu/2 |G^T lam|^2, by
+    enumerating the active sets (m = len(v) <= 6 constraints); d = mu G^T lam.
+    v (m,), G (m, n), d (n,) written. Returns the predicted minimum, or -inf on failure.
+    """
+    m, n = G.shape
+    M = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            s = 0.0
+            for k in range(n):
+                s += G[i, k] * G[j, k]
+            M[i, j] = mu * s
+        M[i, i] += 1e-14 * (1.0 + M[i, i])  # keeps the KKT systems regular
+    A = np.empty((m + 1, m + 1))
+    b = np.empty(m + 1)
+    idx = np.empty(m, np.int64)
+    lam = np.empty(m)
+    best_lam = np.zeros(m)
+    best_obj = np.inf
+    best_nu = -np.inf
+    for mask in range(1, 1 << m):
+        k = 0
+        for i in range(m):
+            if (mask >> i) & 1:
+                idx[k] = i
+                k += 1
+        for a in range(k):
+            for c in range(k):
+                A[a, c] = M[idx[a], idx[c]]
+            A[a, k] = -1.0
+            A[k, a] = 1.0
+            b[a] = -v[idx[a]]
+        A[k, k] = 0.0
+        b[k] = 1.0
+        # Gaussian elimination with partial pivoting on the (k+1) system
+        singular = False
+        for c in range(k + 1):
+            piv = c
+            for a in range(c + 1, k + 1):
+                if abs(A[a, c]) > abs(A[piv, c]):
+                    piv = a
+            if abs(A[piv, c]) < 1e-300:
+                singular = True
+                break
+            if piv != c:
+                for e in range(k + 1):
+                    A[c, e], A[piv, e] = A[piv, e], A[c, e]
+                b[c], b[piv] = b[piv], b[c]
+            for a in range(c + 1, k + 1):
+                f = A[a, c] / A[c, c]
+                for e in range(c, k + 1):
+                    A[a, e] -= f * A[c, e]
+                b[a] -= f * b[c]
+        if singular:
+            continue
+        for c in range(k, -1, -1):
+            s = b[c]
+            for e in range(c + 1, k + 1):
+                s -= A[c, e] * b[e]
+            b[c] = s / A[c, c]
+        lam[:] = 0.0
+        neg = False
+        for a in range(k):
+            if b[a] < -1e-12:
+                neg = True
+            lam[idx[a]] = max(b[a], 0.0)
+        if neg:
+            continue
+        nu = b[k]
+        obj = 0.0
+        viol = False
+        for i in range(m):
+            g = v[i]
+            for j in range(m):
+                g += M[i, j] * lam[j]
+            obj += lam[i] * (v[i] + 0.5 * (g - v[i]))
+            if lam[i] == 0.0 and g < nu - 1e-10 * (1.0 + abs(nu)):
+                viol = True
+        if viol:
+            continue
+        if obj < best_obj:
+            best_obj = obj
+            best_lam[:] = lam
+            best_nu = nu
+    if best_obj == np.inf:
+        return -np.inf
+    for k in range(n):
+        s = 0.0
+        for i in range(m):
+            s += G[i, k] * best_lam[i]
+        d[k] = mu * s
+    return best_nu
+
+
+# Quality at which a refinement that started infeasible stops: a margin beyond rounding
+# (0.5 % of r, 0.5 % of delta), without pulling the view far from where it became valid.
+_REFINE_GOOD = 0.005
+
+
+@nb.njit(cache=True)
+def _jl_piece(q, lower, upper, g):
+    """Joint-limit margin of :func:`_jl_margin` and its gradient g (nj,) at q (the active
+    joint's side only; elsewhere zero)."""
+    m = 1.0
+    g[:] = 0.0
+    kbest = -1
+    sgn = 0.0
+    for k in range(q.shape[0]):
+        hh = 0.5 * (upper[k] - lower[k])
+        if hh <= 0:
+            continue
+        lo_m = (q[k] - lower[k]) / hh
+        hi_m = (upper[k] - q[k]) / hh
+        if lo_m < m:
+            m, kbest, sgn = lo_m, k, 1.0 / hh
+        if hi_m < m:
+            m, kbest, sgn = hi_m, k, -1.0 / hh
+    if kbest >= 0:
+        g[kbest] = sgn
+    return m
+
+
+@nb.njit(cache=True)
+def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR,
+                 fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, iters, good, oR, op, T, box_T,
+                 box_half, occ_ring):
+    """Maximise the witness quality min(five NSV margins, joint-limit margin) from q.
+
+    Proximal max-min (bundle-like) steps on forward-difference gradients of the five
+    smooth NSV margins and the exact gradient of the active joint-limit margin, with a
+    trust parameter that grows on success and shrinks on failure; joints at a limit drop
+    out of a step that would push them out. Stops once the quality reaches ``good``, after
+    ``iters`` steps, or when no step improves it. Leaves the best point in q (in place,
+    within limits) and returns its quality: >= 0 iff NSV holds there.
+
+    With ``occ_ring`` > 0 a seventh margin joins the minimum: the body's clearance of the
+    sampled view rays (:func:`~reachmap.occlusion._view_clearance` with that many boundary
+    samples) / r, differentiated through the camera centre; the caller still runs the
+    exact occlusion test on the result.
+    """
+    nj = q.shape[0]
+    npc = 7 if occ_ring > 0 else 6
+    Jp = np.empty((3, nj))
+    gc = np.zeros(3)  # d clearance / d camera centre at q
+    gct = np.zeros(3)  # ... at the trial point
+    v = np.empty(7)
+    vt = np.empty(7)
+    G = np.empty((7, nj))
+    vs = np.empty(7)
+    Gs = np.empty((7, nj))
+    gj = np.empty(nj)
+    gt = np.empty(nj)
+    d = np.empty(nj)
+    qt = np.empty(nj)
+    _clamp(q, lower, upper)
+    hq = _view_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, fx,
+                      fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, v)
+    v[5] = _jl_piece(q, lower, upper, gj)
+    hq = min(hq, v[5])
+    if occ_ring > 0:
+        v[6] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half, occ_ring, r,
+                               gc) / r
+        hq = min(hq, v[6])
+    mu = -1.0
+    fresh = True  # oR, op and T hold the FK of q
+    h_ref = hq  # quality 10 steps ago
+    for it in range(iters):
+        if hq >= good:
+            break
+        if it > 0 and it % 10 == 0:
+            # give up when even the last 10 steps' average gain, kept up for every step
+            # left (optimistic: gains shrink near an optimum), would not reach 0
+            if hq < 0.0 and hq + (hq - h_ref) / 10.0 * (iters - it) < 0.0:
+                break
+            h_ref = hq
+        if not fresh:  # the last evaluation was a rejected trial point: redo q's FK
+            _view_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
+                         fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, v)
+        _pieces_jacobian(oR, op, axis, jtype, parent, fj, T, fx, fy, cx, cy, w, h, xc, yc,
+                         r, delta, v, G, Jp)
+        for k in range(nj):
+            G[5, k] = gj[k]
+        if occ_ring > 0:  # d clearance / d q = (d clearance / d camera centre) Jp / r
+            for k in range(nj):
+                G[6, k] = (gc[0] * Jp[0, k] + gc[1] * Jp[1, k] + gc[2] * Jp[2, k]) / r
+        if mu < 0.0:
+            i0 = 0
+            for i in range(npc):
+                if v[i] < v[i0]:
+                    i0 = i
+            gn = 0.0
+            for k in range(nj):
+                gn += G[i0, k] * G[i0, k]
+            mu = 0.05 / max(math.sqrt(gn), 1e-6)
+        accepted = False
+        for _ls in range(10):
+            # only pieces that a step of this size can make the minimum enter the step's
+            # QP (the exact test below judges the step on all of them)
+            gmax = 0.0
+            for i in range(npc):
+                gn = 0.0
+                for k in range(nj):
+                    gn += G[i, k] * G[i, k]
+                gmax = max(gmax, gn)
+            omega = 4.0 * mu * gmax
+            m = 0
+            for i in range(npc):
+                if v[i] <= hq + omega:
+                    vs[m] = v[i]
+                    Gs[m, :] = G[i, :]
+                    m += 1
+            if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+                break
+            drop = False
+            for k in range(nj):
+                if (q[k] <= lower[k] and d[k] < 0.0) or (q[k] >= upper[k] and d[k] > 0.0):
+                    for i in range(m):
+                        Gs[i, k] = 0.0
+                    drop = True
+            if drop and _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+                break
+            for k in range(nj):
+                qt[k] = q[k] + d[k]
+            _clamp(qt, lower, upper)
+            ht = _view_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                              fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, vt)
+            vt[5] = _jl_piece(qt, lower, upper, gt)
+            ht = min(ht, vt[5])
+            if occ_ring > 0:
+                vt[6] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half,
+                                        occ_ring, r, gct) / r
+                ht = min(ht, vt[6])
+            fresh = ht > hq
+            if ht > hq:
+                q[:] = qt
+                v[:] = vt
+                hq = ht
+                _jl_piece(q, lower, upper, gj)
+                gc[:] = gct
+                mu = min(mu * 2.0, 1e3)
+                accepted = True
+                break
+            mu *= 0.25
+        if not accepted:
+            break
+    return hq
+
+
+@nb.njit(cache=True)
+def _view_quality(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR,
+                  fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T):
+    """(coverage margin [m], area ratio, quality) at q; quality is -inf unless NSV holds,
+    else min(coverage / r, (ratio - delta) / delta, joint-limit margin). Leaves the camera
+    pose in T."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    cov, ratio = _nsv_margins(T, fx, fy, cx, cy, w, h, xc, yc, r)
+    if cov >= 0.0 and ratio >= delta and ratio != np.inf:
+        return cov, ratio, min(cov / r, (ratio - delta) / delta, _jl_margin(q, lower, upper))
+    return cov, ratio, -np.inf
+
+
+@nb.njit(cache=True)
 def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR, fp,
               fx, fy, cx, cy, w, h, xc, yc, r, delta, box_T, box_half, n_ring, max_iter,
-              good, es_evals, qout, out):
+              good, refine_iters, occ_refine, qout, out):
     """Ascent from q0; keeps the best NSV-feasible, unoccluded iterate.
 
-    If the ascent ends infeasible and ``es_evals`` > 0, a (1+1) evolution strategy with a
-    deterministic generator (seeded by the disc centre) continues on the exact minimum.
+    If ``refine_iters`` > 0 and the ascent ends infeasible, :func:`_view_refine` continues
+    from its end point on the exact quality, until that reaches ``_REFINE_GOOD``.
 
     Writes qout (best q) and out = (quality, coverage margin, area ratio, feasible flag).
     Stops early once the quality reaches ``good``.
@@ -376,45 +730,52 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             step *= 0.4
         if not improved:
             break
-    if not found and es_evals > 0:
-        # (1+1) evolution strategy on the exact min of the NSV margins, from the ascent's end
-        # point: the feasible set at the boundary is a thin sliver that a first-order ascent
-        # of a smoothed minimum tends to straddle
-        sigma = 0.02
-        cur = min(cov / r, (ratio - delta) / delta if ratio != np.inf else -1.0)
-        seed_state = 12345 + int(1e6 * abs(xc)) + int(1e3 * abs(yc))
-        for _ in range(es_evals):
-            for k in range(nj):
-                seed_state = (1103515245 * seed_state + 12345) % 2147483648
-                u1 = (seed_state + 0.5) / 2147483648.0
-                seed_state = (1103515245 * seed_state + 12345) % 2147483648
-                u2 = (seed_state + 0.5) / 2147483648.0
-                qt[k] = q[k] + sigma * math.sqrt(-2.0 * math.log(u1)) * math.cos(6.283185307 * u2)
-            _clamp(qt, lower, upper)
-            f2, c2, r2, j2 = _view_objective(qt, parent, rot, pos, axis, jtype, base_rot,
+    if refine_iters > 0 and not found:
+        # the feasible set at the map's border is a thin sliver where several margins are
+        # active at once: a smoothed ascent stalls beside it, the max-min step does not
+        qr = q.copy()
+        if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
+                        fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, refine_iters,
+                        min(good, _REFINE_GOOD), oR, op, T, box_T, box_half, 0) >= 0.0:
+            cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
                                              base_pos, lower, upper, fj, fR, fp, fx, fy, cx,
-                                             cy, w, h, xc, yc, r, delta, tau, oR, op, T)
-            m2 = min(c2 / r, (r2 - delta) / delta if r2 != np.inf else -1.0)
-            if m2 > cur:
-                q[:] = qt
-                cur = m2
-                cov, ratio, jl = c2, r2, j2
-                sigma = min(sigma * 1.5, 0.2)
-                if m2 >= 0.0:
-                    best = min(m2, jl)
-                    best_q[:] = q
-                    best_cov = cov
-                    best_ratio = ratio
-                    found = True
-                    break
-            else:
-                sigma = max(sigma * 0.9, 1e-4)
+                                             cy, w, h, xc, yc, r, delta, oR, op, T)
+            if qual > best:
+                best = qual
+                best_q[:] = qr
+                best_cov = cov
+                best_ratio = ratio
+                found = True
+        if not found:
+            q[:] = qr
     if found:
         # the occlusion test is the expensive part: run it once, on the kept iterate
         _fk(best_q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
         R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
         if _view_blocked(p, xc, yc, r, box_T, box_half, n_ring):
             found = False
+            # at the border the body often hides the view: refine again with the body's
+            # clearance of the view rays as one more margin (coarse, then all samples)
+            ring = max(8, n_ring // 8)
+            out[4] = 1.0 if occ_refine and refine_iters > 0 else 0.0
+            while occ_refine and refine_iters > 0 and ring > 0:
+                qr = best_q.copy()
+                if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                                upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta,
+                                refine_iters, min(good, _REFINE_GOOD), oR, op, T, box_T,
+                                box_half, ring) < 0.0:
+                    break
+                cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
+                                                 base_pos, lower, upper, fj, fR, fp, fx, fy,
+                                                 cx, cy, w, h, xc, yc, r, delta, oR, op, T)
+                if qual < 0.0:
+                    break
+                best_q[:] = qr
+                if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
+                    best, best_cov, best_ratio = qual, cov, ratio
+                    found = True
+                    break
+                ring = n_ring // 2 if ring < n_ring // 2 else 0
     qout[:] = best_q if found else q
     out[0] = best if found else -np.inf
     out[1] = best_cov if found else cov
@@ -425,11 +786,12 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
 @nb.njit(cache=True, parallel=True)
 def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
                 fj, fR, fp, fx, fy, cx, cy, w, h, delta, box_T, box_half, n_ring, max_iter,
-                good, es_evals, qout, ok, quality, aux):
+                good, refine_iters, refine_seeds, occ_seeds, qout, ok, quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
         qtmp = np.empty(nj)
-        out = np.empty(4)
+        out = np.empty(5)
+        occ_left = occ_seeds
         for j in range(s):
             ok[i, j] = False
             quality[i, j] = -np.inf
@@ -438,10 +800,14 @@ def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos,
                 aux[i, j, 0] = np.nan
                 aux[i, j, 1] = np.nan
                 continue
+            ri = refine_iters if j < refine_seeds else 0
+            out[4] = 0.0
             _view_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                       upper, fj, fR, fp, fx, fy, cx, cy, w, h, discs[i, 0], discs[i, 1],
-                      discs[i, 2], delta, box_T, box_half, n_ring, max_iter, good, es_evals,
-                      qtmp, out)
+                      discs[i, 2], delta, box_T, box_half, n_ring, max_iter, good, ri,
+                      occ_left > 0, qtmp, out)
+            if out[4] > 0.5:
+                occ_left -= 1
             qout[i, j, :] = qtmp
             aux[i, j, 0] = out[1]
             aux[i, j, 1] = out[2]
@@ -593,7 +959,8 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
 
 def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
                      max_iter: int = 40, good: float = 0.25, n_ring: int = 128,
-                     es_evals: int = 0) -> IKResult:
+                     refine_iters: int = 0, refine_seeds: int = 1 << 30,
+                     occ_seeds: int = 3) -> IKResult:
     """NSV IK: a camera pose that covers the disc with area ratio >= delta, unoccluded.
 
     Args:
@@ -601,7 +968,10 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
         discs: TROI discs (x, y, r) in B [m], shape (n, 3).
         seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
         good: stop the ascent once the quality reaches this value.
-        es_evals: evaluations of the (1+1)-ES fallback after an infeasible ascent (0: off).
+        refine_iters: max-min refinement steps after an infeasible ascent (0: off).
+        refine_seeds: refine only the first this many seeds of each disc.
+        occ_seeds: per disc, at most this many refined views that the body hides are refined
+            again with the body's clearance of the view rays as a margin.
     """
     d = np.ascontiguousarray(np.asarray(discs, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, d.shape[0])
@@ -612,8 +982,8 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
     _view_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
                 robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
                 float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
-                np.ascontiguousarray(bb.half), n_ring, max_iter, good, es_evals, q, ok, qual,
-                aux)
+                np.ascontiguousarray(bb.half), n_ring, max_iter, good, refine_iters,
+                refine_seeds, occ_seeds, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 

@@ -137,6 +137,106 @@ def _view_blocked(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np
     return False
 
 
+@numba.njit(cache=True, fastmath=False)
+def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.ndarray,
+                           grad: np.ndarray) -> float:
+    """Signed L-infinity clearance [m] of the segment p0 -> p1 (3,) from a box.
+
+    min over the segment of the box-frame Chebyshev distance max_a (|x_a| - half_a):
+    positive iff the segment misses the closed box, negative when it enters it. As a
+    function of the segment parameter it is convex and piecewise linear (upper envelope of
+    six lines), so the minimum is exact: at an end or where two lines of opposite slope
+    cross. Writes to grad (3,) its derivative with respect to p0 [-] (envelope theorem:
+    at a crossing, the combination of the two lines whose slopes cancel).
+    """
+    a = np.empty(6)  # lines a_i + b_i t; line 2k is +x_k, line 2k+1 is -x_k
+    b = np.empty(6)
+    for i in range(3):
+        q0 = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
+              + T[2, i] * (p0[2] - T[2, 3]))
+        d = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+        a[2 * i], b[2 * i] = q0 - half[i], d
+        a[2 * i + 1], b[2 * i + 1] = -q0 - half[i], -d
+    best = np.inf
+    bi, bj, bt, lam = 0, 0, 0.0, 1.0
+    for t in (0.0, 1.0):
+        f = -np.inf
+        arg = 0
+        for i in range(6):
+            fi = a[i] + b[i] * t
+            if fi > f:
+                f, arg = fi, i
+        if f < best:
+            best, bi, bj, bt, lam = f, arg, arg, t, 1.0
+    for i in range(6):
+        for j in range(i + 1, 6):
+            if (b[i] > 0.0) == (b[j] > 0.0) or b[i] == b[j]:
+                continue
+            t = (a[j] - a[i]) / (b[i] - b[j])
+            if not 0.0 < t < 1.0:
+                continue
+            f = -np.inf
+            for k in range(6):
+                f = max(f, a[k] + b[k] * t)
+            if f < best:
+                best, bi, bj, bt = f, i, j, t
+                lam = -b[j] / (b[i] - b[j])  # lam b_i + (1 - lam) b_j = 0
+    # d(line k)/d p0 = sign (1 - t) R[:, axis]
+    for c in range(3):
+        gi = (1.0 - bt) * T[c, bi // 2] * (1.0 if bi % 2 == 0 else -1.0)
+        gj = (1.0 - bt) * T[c, bj // 2] * (1.0 if bj % 2 == 0 else -1.0)
+        grad[c] = lam * gi + (1.0 - lam) * gj
+    return best
+
+
+@numba.njit(cache=True, fastmath=False)
+def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np.ndarray,
+                    box_half: np.ndarray, n_ring: int, cap: float, grad: np.ndarray) -> float:
+    """Smallest :func:`_segment_box_clearance` [m] over the samples of :func:`_view_blocked`
+    (centre, ``n_ring`` boundary points, ``n_ring // 2`` at r / 2) and the boxes, capped
+    at ``cap``; grad (3,) gets its derivative with respect to the camera centre (zero when
+    capped). Positive means that sampled test sees the disc unblocked. Boxes farther than
+    ``cap`` from the bounds of the view volume are skipped (their clearance exceeds it).
+    """
+    lo0, hi0 = min(cam_pos[0], xc - r) - cap, max(cam_pos[0], xc + r) + cap
+    lo1, hi1 = min(cam_pos[1], yc - r) - cap, max(cam_pos[1], yc + r) + cap
+    lo2, hi2 = min(cam_pos[2], 0.0) - cap, max(cam_pos[2], 0.0) + cap
+    best = cap
+    grad[:] = 0.0
+    g = np.empty(3)
+    point = np.zeros(3)
+    n_inner = n_ring // 2
+    for bx in range(box_T.shape[0]):
+        near = True
+        for ax in range(3):
+            ext = (abs(box_T[bx, ax, 0]) * box_half[bx, 0]
+                   + abs(box_T[bx, ax, 1]) * box_half[bx, 1]
+                   + abs(box_T[bx, ax, 2]) * box_half[bx, 2])
+            c = box_T[bx, ax, 3]
+            lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
+            hi = hi0 if ax == 0 else (hi1 if ax == 1 else hi2)
+            if c + ext < lo or c - ext > hi:
+                near = False
+                break
+        if not near:
+            continue
+        for s in range(1 + n_ring + n_inner):
+            if s == 0:
+                point[0], point[1] = xc, yc
+            elif s <= n_ring:
+                ang = 2.0 * math.pi * (s - 1) / n_ring
+                point[0], point[1] = xc + r * math.cos(ang), yc + r * math.sin(ang)
+            else:
+                ang = 2.0 * math.pi * (s - 1 - n_ring + 0.5) / n_inner
+                point[0] = xc + 0.5 * r * math.cos(ang)
+                point[1] = yc + 0.5 * r * math.sin(ang)
+            c = _segment_box_clearance(cam_pos, point, box_T[bx], box_half[bx], g)
+            if c < best:
+                best = c
+                grad[:] = g
+    return best
+
+
 def view_blocked(cam_pos: np.ndarray, center_xy: np.ndarray, r: float, box_T: np.ndarray,
                  box_half: np.ndarray, n_ring: int = 32) -> bool:
     """Whether the robot's boxes hide (part of) the TROI disc from the camera (sampled).

@@ -85,6 +85,9 @@ _XCHECK_POINTS = 128
 _XCHECK_AREA_RTOL = 5e-3
 #: Pixel slack of the cross-check's "inside the image" test [px].
 _XCHECK_PX = 1e-6
+# Occlusion samples on the TROI boundary for maps whose config does not record them (the
+# builder has used 128 since the dense re-check found views hidden between 32 samples).
+_BUILD_OCCLUSION_RING = 128
 #: Failures kept with full detail in a report (all are counted).
 _MAX_DETAILS = 200
 #: Z value of the 95 % two-sided normal quantile (Wilson interval).
@@ -342,6 +345,14 @@ class _Checker:
         self.cam = cfg.camera
         self.tol_rad = math.radians(self.task.pointing_tol_deg)
         self.box_T, self.box_half = self._boxes()
+        # the occlusion test the map was built with (its boundary samples): a view hidden
+        # by that test is not a valid witness, in the re-check and in the search alike
+        build = m.config.get("build", {}) if isinstance(m.config, dict) else {}
+        ring = build.get("occlusion_ring", _BUILD_OCCLUSION_RING)
+        if isinstance(ring, bool) or not isinstance(ring, int) or ring < 1:
+            raise MapFormatError(f"config_json build.occlusion_ring must be an integer >= 1, "
+                                 f"got {ring!r}")
+        self.n_ring = ring
         self.q_pin = pin.neutral(model)
 
     def _frame(self, name: str) -> int:
@@ -506,7 +517,8 @@ class _Checker:
             margins["xcheck_area_rel"] = rel
             if not poly_inside or not rel <= _XCHECK_AREA_RTOL:
                 failed.append("nsv_xcheck")
-        blocked = _occ.view_blocked(T[:3, 3], c, r, self.box_T, self.box_half)
+        blocked = _occ.view_blocked(T[:3, 3], c, r, self.box_T, self.box_half,
+                                    n_ring=self.n_ring)
         if blocked:
             failed.append("occlusion")
         if dense_ring > 0 and not blocked:

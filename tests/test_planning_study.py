@@ -34,6 +34,23 @@ def test_placement_definition() -> None:
         assert math.dist(s[:2], c) + math.dist(c, e[:2]) == pytest.approx(length)
         assert s[2] == pytest.approx(math.atan2(c[1] - s[1], c[0] - s[0]))
         assert e[2] == pytest.approx(-2.0)
+        s2, e2 = place(c, length, 0.3, -2.0, yaw_s=1.25)  # drawn start yaw
+        assert np.array_equal(s2[:2], s[:2]) and np.array_equal(e2, e)
+        assert s2[2] == 1.25
+
+
+def test_start_yaw_options() -> None:
+    a = make_scenarios(StudyConfig(n=400, seed=4), MPOIModel())
+    assert (a.yaw_s >= -math.pi).all() and (a.yaw_s < math.pi).all()
+    assert abs(float(np.mean(np.cos(a.yaw_s)))) < 0.15  # spread over the circle
+    # the start-yaw draw comes last: the other draws are those of either option
+    b = make_scenarios(StudyConfig(n=400, seed=4, start_yaw="facing"), MPOIModel())
+    assert np.array_equal(a.theta_s, b.theta_s) and np.array_equal(a.mpoi, b.mpoi)
+    with pytest.raises(Exception, match="start_yaw must be one of random, facing"):
+        StudyConfig(start_yaw="north")
+    r = run_study(default_rings(), StudyConfig(n=20, seed=1, start_yaw="facing"))
+    assert "faces the TROI" in r.params["placement"]
+    assert r.params["start_yaw"] == "facing"
 
 
 def test_scenarios_are_reproducible_and_in_range() -> None:

@@ -150,6 +150,8 @@ def add_subparsers(subparsers: Any) -> None:
     _add_region_options(p)
     p.add_argument("--synthetic", action="store_true",
                    help="with --regions maps: the synthetic test map (NOT a robot)")
+    p.add_argument("--start-yaw", choices=("random", "facing"), default="random",
+                   help="start yaw: uniform per TROI (default) or facing the TROI")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--out", metavar="DIR", help="write study.json, table.txt, study.png")
     add_model_options(p)
@@ -282,7 +284,8 @@ def _simulate(args: argparse.Namespace) -> int:
         if args.rings is not None:
             raise InputError("--regions maps takes --map, not --rings")
         regions = _regions(args)
-    res = run_study(regions, StudyConfig(n=args.n, seed=args.seed), cost=cost, mpoi=mpoi,
+    res = run_study(regions, StudyConfig(n=args.n, seed=args.seed, start_yaw=args.start_yaw),
+                    cost=cost, mpoi=mpoi,
                     workers=args.workers)
     out = res.to_json()
     if args.out:

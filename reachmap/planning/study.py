@@ -8,8 +8,10 @@ Scenario (exact definitions, also in docs/planner.md)
 * Path length ``L`` [m]: the length of the nominal polyline start -> TROI centre -> end,
   ``L = |X_0 - X_w| + |X_w - X_end|``. Start and end are placed at ``L / 2`` from the
   centre in two independent uniform directions ``theta_s``, ``theta_e`` drawn once per TROI
-  and reused for all five lengths (common random numbers). The start yaw faces the TROI
-  (``atan2(X_w - X_0)``); the end yaw is the direction of travel away from it
+  and reused for all five lengths (common random numbers). The start yaw is drawn uniform
+  in [-pi, pi) once per TROI (``yaw_s``; default ``start_yaw="random"``: the robot arrives
+  from an arbitrary previous task) or faces the TROI (``start_yaw="facing"``,
+  ``atan2(X_w - X_0)``); the end yaw is the direction of travel away from the TROI
   (``theta_e``).
 * Each algorithm plans from the same instance; b and c then observe the true MPOI and
   follow :meth:`replan`; a flames from k1. Energy is what the robot spends
@@ -19,8 +21,8 @@ Scenario (exact definitions, also in docs/planner.md)
   verifier of the robot (``reachmap.reach.epmc_verifier``); grid membership is only a
   clearly labelled fallback.
 * Random numbers: one ``numpy.random.default_rng(seed)`` draws, in this order, the centres
-  (N, 2), the radii (N,), the MPOI radial and angular uniforms (N,) each, theta_s (N,) and
-  theta_e (N,). Same seed, same numbers.
+  (N, 2), the radii (N,), the MPOI radial and angular uniforms (N,) each, theta_s (N,),
+  theta_e (N,) and yaw_s (N,). Same seed, same numbers.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from .planners import SearchConfig, Verifier, make_planner
 from .regions import MapRegions, Regions, RingRegions, in_rm
 
 PATH_LENGTHS = (2.75, 3.25, 3.75, 4.25, 4.75)
+START_YAWS = ("random", "facing")
 PAPER_TABLE_II = {
     "success_pct": {"a": 38, "b": 100, "c": 100},
     "avg_cost": {"a": [3.29, 3.56, 4.01, 4.21, 4.52], "b": [4.35, 4.62, 4.89, 5.18, 5.48],
@@ -64,8 +67,12 @@ class StudyConfig:
     r_min: float = 0.2  # smallest TROI radius [m]
     r_max: float = 0.3  # largest TROI radius [m]
     path_lengths: tuple[float, ...] = PATH_LENGTHS  # [m]
+    start_yaw: str = "random"  # "random" (uniform, drawn per TROI) or "facing" the TROI
 
     def __post_init__(self) -> None:
+        if self.start_yaw not in START_YAWS:
+            raise ConfigError(f"study: start_yaw must be one of {', '.join(START_YAWS)}, got "
+                              f"{self.start_yaw!r}")
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
             raise ConfigError(f"study: n must be an integer >= 1, got {self.n!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -87,6 +94,7 @@ class Scenarios:
     mpoi: np.ndarray  # true MPOIs [m], (N, 2)
     theta_s: np.ndarray  # direction of the start from the centre [rad], (N,)
     theta_e: np.ndarray  # direction of the end from the centre [rad], (N,)
+    yaw_s: np.ndarray  # start yaw when drawn at random [rad], (N,)
 
 
 def make_scenarios(cfg: StudyConfig, mpoi_model: MPOIModel) -> Scenarios:
@@ -101,16 +109,21 @@ def make_scenarios(cfg: StudyConfig, mpoi_model: MPOIModel) -> Scenarios:
     mpoi = centers + np.column_stack([s * np.cos(th), s * np.sin(th)])
     theta_s = rng.random(n) * (2 * math.pi) - math.pi
     theta_e = rng.random(n) * (2 * math.pi) - math.pi
-    return Scenarios(centers, radii, mpoi, theta_s, theta_e)
+    yaw_s = rng.random(n) * (2 * math.pi) - math.pi
+    return Scenarios(centers, radii, mpoi, theta_s, theta_e, yaw_s)
 
 
-def place(center: np.ndarray, length: float, theta_s: float,
-          theta_e: float) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end poses (3,) for a path length [m] (see the module docstring)."""
+def place(center: np.ndarray, length: float, theta_s: float, theta_e: float,
+          yaw_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end poses (x, y, yaw) (3,) for a path length [m] (module docstring).
+
+    ``yaw_s`` [rad] is the start yaw; None makes the start face the TROI centre.
+    """
     h = 0.5 * length
     sx, sy = center[0] + h * math.cos(theta_s), center[1] + h * math.sin(theta_s)
     ex, ey = center[0] + h * math.cos(theta_e), center[1] + h * math.sin(theta_e)
-    start = np.array([sx, sy, math.atan2(center[1] - sy, center[0] - sx)])
+    ys = math.atan2(center[1] - sy, center[0] - sx) if yaw_s is None else float(yaw_s)
+    start = np.array([sx, sy, ys])
     end = np.array([ex, ey, float(theta_e)])
     return start, end
 
@@ -300,7 +313,8 @@ def _simulate_range(lo: int, hi: int) -> tuple[np.ndarray, ...]:
         troi = np.array([sc.centers[i, 0], sc.centers[i, 1], sc.radii[i]])
         m = sc.mpoi[i]
         for li, length in enumerate(lengths):
-            start, end = place(sc.centers[i], length, sc.theta_s[i], sc.theta_e[i])
+            start, end = place(sc.centers[i], length, sc.theta_s[i], sc.theta_e[i],
+                               sc.yaw_s[i] if ctx["start_yaw"] == "random" else None)
             for ai, a in enumerate(algorithms):
                 tp = time.perf_counter()
                 plan = planners[a].plan(start, troi, end)
@@ -324,6 +338,7 @@ def _payload(regions: Regions, sc: Scenarios, cost: CostModel, mpoi: MPOIModel,
 
     ctx = dict(scenarios=sc, regions=regions, cost=cost, mpoi=mpoi, search=search,
                algorithms=algorithms, lengths=tuple(cfg.path_lengths),
+               start_yaw=cfg.start_yaw,
                verify=None if default and isinstance(regions, MapRegions) else verify)
     try:
         return pickle.dumps(ctx)
@@ -369,7 +384,7 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
                 for a in algorithms}
     _SHARED.clear()
     _SHARED.update(scenarios=sc, planners=planners, algorithms=tuple(algorithms),
-                   lengths=tuple(cfg.path_lengths), verify=verify,
+                   lengths=tuple(cfg.path_lengths), start_yaw=cfg.start_yaw, verify=verify,
                    progress=progress if workers == 1 else None)
     t0 = time.perf_counter()
     n = cfg.n
@@ -398,8 +413,10 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
         **asdict(cfg),
         "path_lengths": [float(v) for v in cfg.path_lengths],
         "placement": "start and end at L/2 from the TROI centre in independent uniform "
-                     "directions drawn once per TROI; start yaw faces the TROI, end yaw is "
-                     "the direction from the centre to the end",
+                     "directions drawn once per TROI; start yaw "
+                     + ("uniform in [-pi, pi), drawn once per TROI" if cfg.start_yaw == "random"
+                        else "faces the TROI")
+                     + "; end yaw is the direction from the centre to the end",
         "regions": regions.describe(),
         "cost_model": cost.to_dict(),
         "mpoi_model": mpoi.to_dict(),
