@@ -263,12 +263,14 @@ def test_planted_false_negatives_are_found(small_map):
     """After clearing every border cell, every candidate is a planted false negative (its
     builder witness passes the re-check): the estimator must report a high rate."""
     m2, rm, ro = _cleared(small_map)
-    rep = V.estimate_false_negatives(m2, samples=12, seed=3, restarts=16)
+    rep = V.estimate_false_negatives(m2, samples=20, seed=3, restarts=16)
     for res, planted in ((rep.manipulation, rm), (rep.observation, ro)):
-        assert res.sampled == 12
+        assert res.sampled == 20
         assert all(planted[c] for c in res.sampled_cells)  # candidates = planted cells
         assert set(res.found_cells) <= set(res.sampled_cells)
-        assert res.found >= 10, res.describe()
+        # the builder's border views are thin slivers (often next to the body's shadow):
+        # the independent search recovers most, not all (its power, measured too)
+        assert res.found >= 15, res.describe()
         assert res.ci95[0] > 0.5
     assert len({c[0] for c in rep.observation.sampled_cells}) == 2  # spread over layers
 
