@@ -63,12 +63,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{b.get('n_samples')} forward samples (loaded in {t_load:.1f} s)", flush=True)
 
     ck = V._Checker(m)
-    wr = V.recheck_witnesses(m, dense_ring=128)
+    wr = V.recheck_witnesses(m, dense_ring=512)
     for s in (wr.manipulation, wr.observation):
         print(f"witnesses {s.name}: {s.passed}/{s.checked} pass"
               + (f", FAILED {s.failed} {s.failed_by_check}" if s.failed else "")
               + f"; worst margins {V._fmt_worst(s)}", flush=True)
-    print(f"dense occlusion (128 boundary samples, not a failure): "
+    print(f"dense occlusion (512 boundary samples, not a failure): "
           f"{wr.observation.occluded_dense}/{wr.observation.passed} R_o views hidden")
     print(f"provenance problems: {wr.provenance or 'none'}; re-check {wr.seconds:.1f} s",
           flush=True)
