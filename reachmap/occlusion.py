@@ -35,6 +35,9 @@ from .nsv import _as_float_array, _as_rigid, _check_disc
 # Length [m] at each end of a segment that is not tested, so that a segment ending on a
 # box face (a ground point next to a foot box resting on the ground) does not count.
 _END_TOL = 1e-9
+# Relative change of a box coordinate along a segment below which the segment is treated
+# as parallel to that slab.
+_PARALLEL = 1e-12
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -57,9 +60,11 @@ def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.nd
     s_lo = _END_TOL / length
     s_hi = 1.0 - s_lo
     for i in range(3):
-        if d[i] == 0.0:
+        if abs(d[i]) <= _PARALLEL * length:
+            # parallel to this slab (to within 1e-12 m over the segment): dividing by the
+            # tiny d would turn a segment lying in a face into a miss by rounding
             if abs(q0[i]) > half[i]:
-                return False  # parallel to this slab and outside it
+                return False  # outside it
             continue
         s1 = (-half[i] - q0[i]) / d[i]
         s2 = (half[i] - q0[i]) / d[i]
