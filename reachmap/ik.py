@@ -7,7 +7,11 @@
   3-D error in (q, d) with a null-space pull towards mid-range joints;
 * camera view (:func:`solve_view_batch`, for NSV): gradient ascent of a soft minimum of the
   normalised NSV margins (coverage margin / r, (area ratio - delta) / delta) plus a small
-  multiple of the joint-limit margin, from each seed.
+  multiple of the joint-limit margin, from each seed; where it fails, optionally a max-min
+  refinement (:func:`_view_refine`: proximal steps on the exact minimum of the five smooth
+  NSV margins and the joint-limit margin, each the solution of a small QP,
+  :func:`_minmax_step`), and, when the refined view is hidden by the body, again with the
+  body's clearance of the view rays as a seventh margin.
 
 Every batch function takes several seeds per target (``seeds`` of shape (n, s, nq); rows
 with NaN are skipped), runs the solver from each, and returns every seed's result, so the
