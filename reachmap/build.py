@@ -71,14 +71,14 @@ class BuildConfig:
     closure_restarts_o: int = 0  # closure pass: restarts on every R_o border cell
     closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
     closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
-    closure_refine_seeds_o: int = 10  # ... from the first this many seeds of a border cell
+    closure_refine_seeds_o: int = 12  # ... from the first this many seeds of a border cell
     closure_occlusion_seeds_o: int = 2  # ... of which this many hidden views are refined with
     #                                     the body's clearance of the view rays as a margin
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
     collision_retries: int = 2  # closure: rounds from perturbed copies of colliding solutions
-    closure_perturb_o: int = 2  # closure: perturbed copies of the best neighbour (R_o)
-    closure_sigma_o: float = 0.05  # their standard deviation [rad] (escapes local optima)
+    closure_perturb_o: int = 4  # closure: perturbed copies of the best neighbour (R_o)
+    closure_sigma_o: float = 0.15  # their standard deviation [rad] (escapes local optima)
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
