@@ -583,6 +583,18 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             _save_stage(ckpt, "manipulation", lay_m)
     report("R_m", 1, f"{int(lay_m.feasible.sum())} feasible cells")
 
+    def view_solver(r: float, iters: int, refine_iters: int, refine_seeds: int,
+                    occ_seeds: int) -> Callable[[np.ndarray, np.ndarray], IKResult]:
+        """NSV batch solver for the cells (m, 2) of the layer of radius r [m]."""
+
+        def solve(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
+            d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+            return solve_view_batch(robot, d, seeds, max_iter=iters, good=cfg.view_good,
+                                    refine_iters=refine_iters, refine_seeds=refine_seeds,
+                                    occ_seeds=occ_seeds, n_ring=cfg.occlusion_ring)
+
+        return solve
+
     # ----- R_o, one layer per radius
     layers_o: list[_Layer] = []
     cells_o, okc_o = _cells_of(G, x, y)
@@ -598,13 +610,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         if lay is None:
             t0 = time.perf_counter()
 
-            def solve_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
-                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-                return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
-                                        good=cfg.view_good,
-                                        refine_iters=cfg.view_refine_iters,
-                                        refine_seeds=cfg.view_refine_seeds,
-                                        occ_seeds=0, n_ring=cfg.occlusion_ring)
+            solve_o = view_solver(r, cfg.view_iters, cfg.view_refine_iters,
+                                  cfg.view_refine_seeds, 0)
 
             fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds,
                         seeds_o if k == 0 else seeds_o_next, (lo, hi),
@@ -620,14 +627,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 fl.attempt(c_fs, s_fs)
             fl.run(lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells"))
 
-            def strong_o(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
-                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-                return solve_view_batch(robot, d, seeds, max_iter=cfg.closure_iters_o,
-                                        good=cfg.view_good, refine_iters=cfg.closure_refine_o,
-                                        refine_seeds=cfg.closure_refine_seeds_o,
-                                        occ_seeds=cfg.closure_occlusion_seeds_o,
-                                        n_ring=cfg.occlusion_ring)
-
+            strong_o = view_solver(r, cfg.closure_iters_o, cfg.closure_refine_o,
+                                   cfg.closure_refine_seeds_o, cfg.closure_occlusion_seeds_o)
             fl.close(strong_o, Q[: cfg.closure_restarts_o],
                      lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells (closure)"))
             lay = fl.layer
@@ -647,13 +648,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             t0 = time.perf_counter()
             r = float(radii[k])
 
-            def solve_b(cells: np.ndarray, seeds: np.ndarray, r=r) -> IKResult:
-                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-                return solve_view_batch(robot, d, seeds, max_iter=cfg.view_iters,
-                                        good=cfg.view_good, refine_iters=cfg.closure_refine_o,
-                                        refine_seeds=cfg.closure_refine_seeds_o,
-                                        occ_seeds=cfg.closure_occlusion_seeds_o,
-                                        n_ring=cfg.occlusion_ring)
+            solve_b = view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                  cfg.closure_refine_seeds_o, cfg.closure_occlusion_seeds_o)
 
             lay = layers_o[k]
             fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),

@@ -557,7 +557,6 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
                                gc) / r
         hq = min(hq, v[6])
     mu = -1.0
-    fresh = True  # oR, op and T hold the FK of q
     h_ref = hq  # quality 10 steps ago
     for it in range(iters):
         if hq >= good:
@@ -568,9 +567,7 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
             if hq < 0.0 and hq + (hq - h_ref) / 10.0 * (iters - it) < 0.0:
                 break
             h_ref = hq
-        if not fresh:  # the last evaluation was a rejected trial point: redo q's FK
-            _view_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
-                         fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, v)
+        # oR, op and T hold the FK of q here: its first evaluation or the accepted trial
         _pieces_jacobian(oR, op, axis, jtype, parent, fj, T, fx, fy, cx, cy, w, h, xc, yc,
                          r, delta, v, G, Jp)
         for k in range(nj):
@@ -625,7 +622,6 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
                 vt[6] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half,
                                         occ_ring, r, gct) / r
                 ht = min(ht, vt[6])
-            fresh = ht > hq
             if ht > hq:
                 q[:] = qt
                 v[:] = vt

@@ -40,6 +40,49 @@ _END_TOL = 1e-9
 _PARALLEL = 1e-12
 
 
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _segment_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, q0: np.ndarray,
+                          d: np.ndarray) -> None:
+    """The segment p0 -> p1 (3,) in the frame of the box T (4, 4): start q0 = R^T (p0 - o)
+    and direction d = R^T (p1 - p0) [m], written to q0 and d (3,)."""
+    for i in range(3):
+        q0[i] = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
+                 + T[2, i] * (p0[2] - T[2, 3]))
+        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _box_meets_bounds(T: np.ndarray, half: np.ndarray, lo0: float, hi0: float, lo1: float,
+                      hi1: float, lo2: float, hi2: float) -> bool:
+    """Whether the axis-aligned bounds of the box (T (4, 4), half (3,)) meet the bounds
+    [lo0, hi0] x [lo1, hi1] x [lo2, hi2] [m] (a box that misses them misses everything
+    inside them)."""
+    for ax in range(3):
+        ext = (abs(T[ax, 0]) * half[0] + abs(T[ax, 1]) * half[1] + abs(T[ax, 2]) * half[2])
+        c = T[ax, 3]
+        lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
+        hi = hi0 if ax == 0 else (hi1 if ax == 1 else hi2)
+        if c + ext < lo or c - ext > hi:
+            return False
+    return True
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _sample_point(s: int, xc: float, yc: float, r: float, n_ring: int,
+                  point: np.ndarray) -> None:
+    """Ground sample s of the disc (xc, yc, r) [m] into point (3,): s = 0 the centre,
+    1 .. n_ring the boundary circle, then n_ring // 2 points on the half-radius circle,
+    staggered by half a step (``1 + n_ring + n_ring // 2`` samples in all)."""
+    if s == 0:
+        point[0], point[1] = xc, yc
+    elif s <= n_ring:
+        a = 2.0 * math.pi * (s - 1) / n_ring
+        point[0], point[1] = xc + r * math.cos(a), yc + r * math.sin(a)
+    else:
+        a = 2.0 * math.pi * (s - 1 - n_ring + 0.5) / (n_ring // 2)
+        point[0], point[1] = xc + 0.5 * r * math.cos(a), yc + 0.5 * r * math.sin(a)
+
+
 @numba.njit(cache=True, fastmath=False)
 def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.ndarray) -> bool:
     """Whether the segment p0 -> p1 (3,) [m] meets the closed box (T (4, 4), half (3,)).
@@ -50,10 +93,7 @@ def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.nd
     """
     q0 = np.empty(3)
     d = np.empty(3)
-    for i in range(3):  # box-frame coordinates: R^T (p - o)
-        q0[i] = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
-                 + T[2, i] * (p0[2] - T[2, 3]))
-        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+    _segment_in_box_frame(p0, p1, T, q0, d)
     length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     if length <= 2.0 * _END_TOL:
         return False
@@ -102,41 +142,15 @@ def _view_blocked(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np
     lo2, hi2 = min(cam_pos[2], 0.0), max(cam_pos[2], 0.0)
     nb_ = box_T.shape[0]
     keep = np.zeros(nb_, dtype=np.bool_)
-    nkeep = 0
     for b in range(nb_):
-        hit = True
-        for ax in range(3):
-            ext = (abs(box_T[b, ax, 0]) * box_half[b, 0] + abs(box_T[b, ax, 1]) * box_half[b, 1]
-                   + abs(box_T[b, ax, 2]) * box_half[b, 2])
-            c = box_T[b, ax, 3]
-            lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
-            hi = hi0 if ax == 0 else (hi1 if ax == 1 else hi2)
-            if c + ext < lo or c - ext > hi:
-                hit = False
-                break
-        keep[b] = hit
-        if hit:
-            nkeep += 1
-    if nkeep == 0:
+        keep[b] = _box_meets_bounds(box_T[b], box_half[b], lo0, hi0, lo1, hi1, lo2, hi2)
+    if not keep.any():
         return False
     box_T = box_T[keep]
     box_half = box_half[keep]
     point = np.zeros(3)
-    point[0] = xc
-    point[1] = yc
-    if _ray_blocked(cam_pos, point, box_T, box_half):
-        return True
-    for k in range(n_ring):
-        a = 2.0 * math.pi * k / n_ring
-        point[0] = xc + r * math.cos(a)
-        point[1] = yc + r * math.sin(a)
-        if _ray_blocked(cam_pos, point, box_T, box_half):
-            return True
-    n_inner = n_ring // 2
-    for k in range(n_inner):
-        a = 2.0 * math.pi * (k + 0.5) / n_inner
-        point[0] = xc + 0.5 * r * math.cos(a)
-        point[1] = yc + 0.5 * r * math.sin(a)
+    for s in range(1 + n_ring + n_ring // 2):
+        _sample_point(s, xc, yc, r, n_ring, point)
         if _ray_blocked(cam_pos, point, box_T, box_half):
             return True
     return False
@@ -156,12 +170,12 @@ def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: 
     """
     a = np.empty(6)  # lines a_i + b_i t; line 2k is +x_k, line 2k+1 is -x_k
     b = np.empty(6)
+    q0 = np.empty(3)
+    d = np.empty(3)
+    _segment_in_box_frame(p0, p1, T, q0, d)
     for i in range(3):
-        q0 = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
-              + T[2, i] * (p0[2] - T[2, 3]))
-        d = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
-        a[2 * i], b[2 * i] = q0 - half[i], d
-        a[2 * i + 1], b[2 * i + 1] = -q0 - half[i], -d
+        a[2 * i], b[2 * i] = q0[i] - half[i], d[i]
+        a[2 * i + 1], b[2 * i + 1] = -q0[i] - half[i], -d[i]
     best = np.inf
     bi, bj, bt, lam = 0, 0, 0.0, 1.0
     for t in (0.0, 1.0):
@@ -210,31 +224,11 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
     grad[:] = 0.0
     g = np.empty(3)
     point = np.zeros(3)
-    n_inner = n_ring // 2
     for bx in range(box_T.shape[0]):
-        near = True
-        for ax in range(3):
-            ext = (abs(box_T[bx, ax, 0]) * box_half[bx, 0]
-                   + abs(box_T[bx, ax, 1]) * box_half[bx, 1]
-                   + abs(box_T[bx, ax, 2]) * box_half[bx, 2])
-            c = box_T[bx, ax, 3]
-            lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
-            hi = hi0 if ax == 0 else (hi1 if ax == 1 else hi2)
-            if c + ext < lo or c - ext > hi:
-                near = False
-                break
-        if not near:
+        if not _box_meets_bounds(box_T[bx], box_half[bx], lo0, hi0, lo1, hi1, lo2, hi2):
             continue
-        for s in range(1 + n_ring + n_inner):
-            if s == 0:
-                point[0], point[1] = xc, yc
-            elif s <= n_ring:
-                ang = 2.0 * math.pi * (s - 1) / n_ring
-                point[0], point[1] = xc + r * math.cos(ang), yc + r * math.sin(ang)
-            else:
-                ang = 2.0 * math.pi * (s - 1 - n_ring + 0.5) / n_inner
-                point[0] = xc + 0.5 * r * math.cos(ang)
-                point[1] = yc + 0.5 * r * math.sin(ang)
+        for s in range(1 + n_ring + n_ring // 2):
+            _sample_point(s, xc, yc, r, n_ring, point)
             c = _segment_box_clearance(cam_pos, point, box_T[bx], box_half[bx], g)
             if c < best:
                 best = c

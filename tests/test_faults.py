@@ -298,13 +298,20 @@ SAVE_UNDER_LIMIT = textwrap.dedent("""
 """)
 
 
-def test_disk_full_while_saving_keeps_the_good_map(small_map_file, tmp_path):
+def _save_under_limit(src, tmp_path, ignore_sigxfsz: bool):
+    """Overwrite a good copy of ``src`` by saving it under a file-size limit of a third of
+    its size (in a child process). Returns (path, its bytes before, the CompletedProcess)."""
     good = tmp_path / "good.h5"
-    good.write_bytes(small_map_file.read_bytes())
+    good.write_bytes(src.read_bytes())
     before = good.read_bytes()
-    r = subprocess.run([sys.executable, "-c", SAVE_UNDER_LIMIT, str(small_map_file), str(good),
-                        str(len(before) // 3), "1"], cwd=REPO, env=ENV, capture_output=True,
-                       text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", SAVE_UNDER_LIMIT, str(src), str(good),
+                        str(len(before) // 3), "1" if ignore_sigxfsz else "0"], cwd=REPO,
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    return good, before, r
+
+
+def test_disk_full_while_saving_keeps_the_good_map(small_map_file, tmp_path):
+    good, before, r = _save_under_limit(small_map_file, tmp_path, ignore_sigxfsz=True)
     assert r.returncode == 3, r.stderr
     msg = one_line(r.stderr)
     assert str(good) in msg and "too large" in msg.lower(), msg
@@ -315,12 +322,7 @@ def test_disk_full_while_saving_keeps_the_good_map(small_map_file, tmp_path):
 
 def test_crash_while_saving_keeps_the_good_map(small_map_file, tmp_path):
     """SIGXFSZ not ignored: the writer is killed in the middle of the write."""
-    good = tmp_path / "good.h5"
-    good.write_bytes(small_map_file.read_bytes())
-    before = good.read_bytes()
-    r = subprocess.run([sys.executable, "-c", SAVE_UNDER_LIMIT, str(small_map_file), str(good),
-                        str(len(before) // 3), "0"], cwd=REPO, env=ENV, capture_output=True,
-                       text=True, timeout=120)
+    good, before, r = _save_under_limit(small_map_file, tmp_path, ignore_sigxfsz=False)
     assert r.returncode == -signal.SIGXFSZ, (r.returncode, r.stderr)
     ok = good.read_bytes() == before
     tally("harmless" if ok else "lost_or_wrong")

@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 from reachmap import nsv, occlusion
 from reachmap.ik import _minmax_step, solve_view_batch
 from reachmap.kinematics import fk_batch
+from reachmap.validate import _border
 
 
 def _objective(v, G, mu, d):
@@ -46,12 +47,7 @@ def test_minmax_step_is_the_qp_optimum(m, rng):
 def _border_discs(small_map, layer):
     om = small_map.observation
     f = om.feasible[layer]
-    pad = np.pad(f, 1)
-    nb = np.zeros_like(f)
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            nb |= pad[1 + di:1 + di + f.shape[0], 1 + dj:1 + dj + f.shape[1]]
-    cells = np.argwhere(nb & ~f)
+    cells = np.argwhere(_border(f))
     seeds = np.full((len(cells), 8, om.q.shape[-1]), np.nan)
     for c, (i, j) in enumerate(cells):
         k = 0
