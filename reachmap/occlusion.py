@@ -170,12 +170,14 @@ def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: 
     """
     a = np.empty(6)  # lines a_i + b_i t; line 2k is +x_k, line 2k+1 is -x_k
     b = np.empty(6)
-    q0 = np.empty(3)
-    d = np.empty(3)
-    _segment_in_box_frame(p0, p1, T, q0, d)
+    # the box-frame transform of _segment_in_box_frame, written out as scalars: this is the
+    # inner loop of the refinement, and two small arrays per call cost about 15 % here
     for i in range(3):
-        a[2 * i], b[2 * i] = q0[i] - half[i], d[i]
-        a[2 * i + 1], b[2 * i + 1] = -q0[i] - half[i], -d[i]
+        q0 = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
+              + T[2, i] * (p0[2] - T[2, 3]))
+        d = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+        a[2 * i], b[2 * i] = q0 - half[i], d
+        a[2 * i + 1], b[2 * i + 1] = -q0 - half[i], -d
     best = np.inf
     bi, bj, bt, lam = 0, 0, 0.0, 1.0
     for t in (0.0, 1.0):
