@@ -62,7 +62,8 @@ class BuildConfig:
     n_samples: int = 200_000  # forward samples (before collision filtering)
     max_seeds: int = 8  # neighbour witnesses tried per frontier cell
     sample_seeds: int = 16  # nearest forward samples also tried per frontier cell
-    sample_seeds_next_o: int = 4  # ... in the R_o layers after the first (no restarts)
+    sample_seeds_next_o: int = 4  # ... in the R_o layers after the first
+    restarts_next_o: int = 0  # random restarts on R_o frontier cells after the first layer
     roll_variants: int = 12  # tool-roll angles tried for each EPMC solution
     restarts_m: int = 16  # random restarts tried on every R_m frontier cell
     restarts_o: int = 8  # random restarts tried on every R_o frontier cell
@@ -71,20 +72,31 @@ class BuildConfig:
     closure_restarts_o: int = 0  # closure pass: restarts on every R_o border cell
     closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
     closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
-    closure_refine_seeds_o: int = 12  # ... from the first this many seeds of a border cell
-    closure_occlusion_seeds_o: int = 2  # ... of which this many hidden views are refined with
+    closure_refine_seeds_o: int = 6  # ... from the first this many seeds of a border cell
+    closure_occlusion_seeds_o: int = 1  # ... of which this many hidden views are refined with
     #                                     the body's clearance of the view rays as a margin
+    closure_stop_m: float = 0.1  # closure: also stop each R_m solve from a local seed at
+    #                              the first iterate of this EPMC quality (0: off)
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
     collision_retries: int = 2  # closure: rounds from perturbed copies of colliding solutions
-    closure_perturb_o: int = 4  # closure: perturbed copies of the best neighbour (R_o)
-    closure_sigma_o: float = 0.15  # their standard deviation [rad] (escapes local optima)
+    closure_perturb_o: int = 0  # closure: perturbed copies of the best neighbour (R_o)
+    closure_sigma_o: float = 0.15  # their standard deviation [rad]
+    miss_points_o: int = 1  # R_o closures: a border cell left without any valid view is
+    #                         solved again from perturbed copies of this many of its best
+    #                         end points (0: off) ...
+    miss_window_o: float = 0.02  # ... those whose least normalised NSV margin is in
+    #                              [-this, 0) (nearly valid, not hidden by the body)
+    miss_copies_o: int = 8  # ... this many copies of each (standard deviation 0.15 rad)
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
     view_good: float = 0.05  # stop the NSV ascent at this quality
     occlusion_ring: int = 128  # body-occlusion test: samples on the TROI boundary circle
-    backward_pass: bool = True  # retry R_o cells from the next radius' witnesses
+    backward_pass: bool = True  # retry R_o border cells from the adjacent radii's witnesses
+    cross_layer_seeds: int = 4  # ... at most this many distinct ones per cell
+    backward_close: bool = True  # ... then close the layer again
+    seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
     view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
 
@@ -152,8 +164,17 @@ class _Flood:
                  extra: Callable[[np.ndarray], np.ndarray] | None = None,
                  limits: tuple[np.ndarray, np.ndarray] | None = None, perturb: int = 0,
                  perturb_sigma: float = 0.4, collision_retries: int = 0,
-                 retry_sigma: float = 0.15, retry_copies: int = 4):
+                 retry_sigma: float = 0.15, retry_copies: int = 4, distinct: float = 0.0,
+                 miss_score: Callable[[np.ndarray, IKResult], np.ndarray] | None = None,
+                 miss_points: int = 1, miss_copies: int = 8):
         self.shape = shape
+        # near misses: miss_score(cells, res) (m, s) ranks the end points of failed solves
+        # (larger: closer to valid); with retries, the best miss_points of a cell that is
+        # still infeasible are perturbed and solved again like colliding solutions
+        self.miss_score = miss_score
+        self.miss_points = miss_points
+        self.miss_copies = miss_copies
+        self.distinct = distinct  # neighbour seeds closer than this [rad] count once
         self.collision_retries = collision_retries  # rounds for cells whose solutions collide
         self.retry_sigma = retry_sigma  # perturbation of a colliding solution [rad]
         self.retry_copies = retry_copies  # perturbed copies of each colliding solution
@@ -172,11 +193,14 @@ class _Flood:
         # border cell is tried again once it has more feasible neighbours
         self.closed_cnt = np.full(shape, -1, np.int64)
 
-    def attempt(self, cells: np.ndarray, seeds: np.ndarray, retries: int = 0) -> np.ndarray:
+    def attempt(self, cells: np.ndarray, seeds: np.ndarray, retries: int = 0,
+                misses: bool = True) -> np.ndarray:
         """Solve cells from seeds; keep improvements. Returns the newly feasible mask (m,).
 
         With ``retries`` > 0, a cell whose every valid solution collides is solved again
-        from perturbed copies of those solutions (up to ``retries`` rounds).
+        from perturbed copies of those solutions (up to ``retries`` rounds), and, with
+        ``misses`` and a ``miss_score``, a cell without any valid solution once from
+        perturbed copies of its best end points.
         """
         if len(cells) == 0:
             return np.zeros(0, bool)
@@ -219,23 +243,43 @@ class _Flood:
         self.layer.feasible[ib, jb] = True
         self.layer.quality[ib, jb] = bq[better]
         self.layer.q[ib, jb] = res.q[rows[better], best[better]]
-        if self.collide is not None and retries > 0 and stuck.any():
-            # every solution found collides: the collision-free ones are often close by
-            # (a link grazing the body), so restart from perturbed copies of them
-            idx = np.nonzero(stuck)[0]
-            top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, :4]
-            base = res.q[idx[:, None], top]  # (m, 4, nq); NaN-free where ok
-            okb = np.isfinite(qual_ok[idx[:, None], top])
-            base[~okb] = np.nan
+        if retries <= 0:
+            return new
+        parts = []  # (cells to retry, their base points (m, b, nq), keep the bases)
+        if self.collide is not None:
+            stuck &= ~self.layer.feasible[i, j]
+            if stuck.any():
+                # every solution found collides: the collision-free ones are often close
+                # by (a link grazing the body), so restart from perturbed copies of them
+                idx = np.nonzero(stuck)[0]
+                top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, :4]
+                base = res.q[idx[:, None], top]  # (m, 4, nq); NaN-free where ok
+                base[~np.isfinite(qual_ok[idx[:, None], top])] = np.nan
+                parts.append((idx, base, True))
+        if misses and self.miss_score is not None:
+            # no valid solution at all: the end points nearest to valid are often a short
+            # jump from a valid one (a thin feasible set beside a local optimum); one round
+            sc = np.where(res.ok, -np.inf, self.miss_score(cells, res))
+            sc[~np.isfinite(sc)] = -np.inf
+            miss = ~self.layer.feasible[i, j] & ~res.ok.any(axis=1) & np.isfinite(sc).any(
+                axis=1)
+            idx = np.nonzero(miss)[0]
+            if len(idx):
+                top = np.argsort(-sc[idx], axis=1, kind="stable")[:, : self.miss_points]
+                base = res.q[idx[:, None], top]
+                base[~np.isfinite(sc[idx[:, None], top])] = np.nan
+                parts.append((idx, base, False))
+        for idx, base, keep_base in parts:
             rng = np.random.default_rng(len(idx) * 7919 + retries)
-            c = self.retry_copies
+            c = self.retry_copies if keep_base else self.miss_copies
             P = base[:, :, None, :] + rng.normal(0.0, self.retry_sigma,
                                                  base.shape[:2] + (c, base.shape[2]))
             if self.limits is not None:
                 P = np.clip(P, *self.limits)
-            seeds2 = np.concatenate([base[:, :, None, :], P], axis=2).reshape(
-                len(idx), -1, base.shape[2])
-            new[idx] |= self.attempt(cells[idx], seeds2, retries - 1)
+            if keep_base:
+                P = np.concatenate([base[:, :, None, :], P], axis=2)
+            P = P.reshape(len(idx), -1, base.shape[2])
+            new[idx] |= self.attempt(cells[idx], P, retries - 1, misses=False)
         return new
 
     def _neighbour_count(self) -> np.ndarray:
@@ -247,7 +291,8 @@ class _Flood:
         return c
 
     def neighbour_seeds(self, cells: np.ndarray, include_self: bool = False) -> np.ndarray:
-        """Witnesses of the feasible neighbours of ``cells``, best quality first."""
+        """Distinct witnesses of the feasible neighbours of ``cells``, best quality first
+        (m, max_seeds, nq), NaN-padded."""
         nx, ny = self.shape
         nq = self.layer.q.shape[2]
         offs = ([(0, 0)] if include_self else []) + _NEIGHBOURS
@@ -261,6 +306,8 @@ class _Flood:
             idx = np.nonzero(inb)[0][f]
             Qn[idx, k] = self.layer.q[ii[f], jj[f]]
             Sn[idx, k] = self.layer.quality[ii[f], jj[f]]
+        if self.distinct > 0:
+            return _distinct(Qn, Sn, self.max_seeds, self.distinct)
         order = np.argsort(-Sn, axis=1, kind="stable")[:, : self.max_seeds]
         return np.take_along_axis(Qn, order[:, :, None], axis=1)
 
@@ -292,8 +339,6 @@ class _Flood:
             self.closed_cnt[cells[:, 0], cells[:, 1]] = cnt[cells[:, 0], cells[:, 1]]
             nbr = self.neighbour_seeds(cells)
             parts = [nbr]
-            if len(pool):
-                parts.append(np.broadcast_to(pool, (len(cells),) + pool.shape))
             if self.perturb > 0 and self.limits is not None:
                 # local restarts around the best neighbour witness: near the body the
                 # collision-free solutions are thin sets next to colliding ones
@@ -302,6 +347,8 @@ class _Flood:
                 P = nbr[:, :1] + rng.normal(0.0, self.perturb_sigma,
                                             (len(cells), self.perturb, nbr.shape[2]))
                 parts.append(np.clip(P, lo, hi))
+            if len(pool):  # last: the solver may treat the local seeds before it apart
+                parts.append(np.broadcast_to(pool, (len(cells),) + pool.shape))
             seeds = np.concatenate(parts, axis=1)
             solve, self.solve = self.solve, strong or self.solve
             try:
@@ -415,6 +462,46 @@ def _load_stage(ckpt: Path, name: str, shape, nq: int) -> _Layer | None:
     return lay
 
 
+def _distinct(Q: np.ndarray, S: np.ndarray, n: int, tol: float) -> np.ndarray:
+    """Per row, the best-scored seeds that differ pairwise by more than ``tol`` [rad] in
+    some joint, at most ``n``: (m, k, nq) seeds Q, (m, k) scores S -> (m, n, nq), NaN-padded.
+    """
+    m, k, nq = Q.shape
+    order = np.argsort(-S, axis=1, kind="stable")
+    Q = np.take_along_axis(Q, order[:, :, None], axis=1)
+    keep = np.isfinite(Q[:, :, 0])
+    for t in range(1, k):
+        near = np.max(np.abs(Q[:, :t] - Q[:, t:t + 1]), axis=2) <= tol  # (m, t)
+        keep[:, t] &= ~np.any(near & keep[:, :t], axis=1)
+    out = np.full((m, n, nq), np.nan)
+    rank = np.cumsum(keep, axis=1) - 1
+    sel = keep & (rank < n)
+    rows, cols = np.nonzero(sel)
+    out[rows, rank[rows, cols]] = Q[rows, cols]
+    return out
+
+
+def _layer_seeds(layers: list[_Layer], cells: np.ndarray, n: int, tol: float) -> np.ndarray:
+    """Distinct witnesses of ``cells`` (m, 2) and their 8-neighbours in ``layers`` (at
+    least one), best quality first: (m, n, nq), NaN-padded."""
+    nq = layers[0].q.shape[2]
+    offs = [(0, 0)] + _NEIGHBOURS
+    Q = np.full((len(cells), len(offs) * len(layers), nq), np.nan)
+    S = np.full(Q.shape[:2], -np.inf)
+    for li, lay in enumerate(layers):
+        nx, ny = lay.feasible.shape
+        for o, (di, dj) in enumerate(offs):
+            i, j = cells[:, 0] + di, cells[:, 1] + dj
+            inb = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+            idx = np.nonzero(inb)[0]
+            f = lay.feasible[i[idx], j[idx]]
+            idx = idx[f]
+            c = li * len(offs) + o
+            Q[idx, c] = lay.q[i[idx], j[idx]]
+            S[idx, c] = lay.quality[i[idx], j[idx]]
+    return _distinct(Q, S, n, tol)
+
+
 def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
                cfg: BuildConfig = BuildConfig(),  # noqa: B008
                progress: ProgressFn | None = None,
@@ -442,7 +529,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     if cfg.collision:
         Q = Q[~robot.collides(Q)]
     collide = _FreeCache(robot.collides) if cfg.collision else None
-    restarts = Q[: max(cfg.restarts_m, cfg.restarts_o)].copy()  # collision-free, random
+    # collision-free random restarts
+    restarts = Q[: max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o)].copy()
 
     # forward samples: flame axis hits, optical-axis hits
     Tt = fk_batch(robot.chain, robot.tool, Q)
@@ -534,13 +622,26 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         [e_aim * np.cos(ang), e_aim * np.sin(ang), np.zeros(8)], 1)], 0)
 
     def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters,
-                aim: bool = False) -> IKResult:
+                aim: bool = False, early: int = 0) -> IKResult:
+        """EPMC batch solver; with ``early`` > 0 the first ``early`` seeds of every cell
+        are also solved stopping at the first valid iterate."""
         tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
         aims = None
         if aim:  # cycle the aim offsets over the seeds of each cell
             k = np.arange(seeds.shape[1]) % len(aim_off)
             aims = tg[:, None, :] + aim_off[k][None, :, :]
         res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, aims=aims)
+        if early > 0 and cfg.closure_stop_m > 0:
+            # near the body the converged solution often collides where the seed (a
+            # witness nearby, or a perturbed copy) did not: also offer the first valid
+            # iterate on the way from it
+            e = min(early, seeds.shape[1])
+            ev = solve_pointat_batch(robot, tg, seeds[:, :e], max_iter=iters,
+                                     aims=None if aims is None else aims[:, :e],
+                                     stop=cfg.closure_stop_m)
+            res = IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
+                (res.q, res.ok, res.quality, res.aux),
+                (ev.q, ev.ok, ev.quality, ev.aux), strict=True)))
         if len(roll) == 0 or not res.ok.any():
             return res
         # Joints that spin the tool about its axis leave EPMC unchanged but not collisions
@@ -569,13 +670,21 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
                     _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
                     (lo, hi), cfg.closure_perturb_m, cfg.closure_sigma_m,
-                    cfg.collision_retries)
+                    cfg.collision_retries, distinct=cfg.seed_distinct)
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
         fl.run(lambda n: report("R_m", 0, f"{n} cells"))
         pool_m = Q[: cfg.closure_restarts_m]
-        fl.close(lambda c, sd: solve_m(c, sd, cfg.closure_iters_m, aim=True), pool_m,
+
+        def strong_m(c: np.ndarray, sd: np.ndarray) -> IKResult:
+            # the closure's seeds are the local ones (neighbours, their perturbed copies)
+            # then the pool; a collision retry's are all local
+            n_pool = len(pool_m) if sd.shape[1] == cfg.max_seeds + cfg.closure_perturb_m + len(
+                pool_m) else 0
+            return solve_m(c, sd, cfg.closure_iters_m, aim=True, early=sd.shape[1] - n_pool)
+
+        fl.close(strong_m, pool_m,
                  lambda n: report("R_m", 0, f"{n} cells (closure)"))
         lay_m = fl.layer
         lay_m.seconds = time.perf_counter() - t0
@@ -595,6 +704,19 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
         return solve
 
+    def view_miss(r: float) -> Callable[[np.ndarray, IKResult], np.ndarray]:
+        """How near a failed NSV solve ended to valid: the min of its normalised margins
+        where that is in [-miss_window_o, 0), else -inf (a view that holds NSV but is
+        hidden by the body, or one far off, is seldom a short jump from a valid one)."""
+        delta, w = task.delta, cfg.miss_window_o
+
+        def score(cells: np.ndarray, res: IKResult) -> np.ndarray:
+            with np.errstate(invalid="ignore"):
+                g = np.minimum(res.aux[..., 0] / r, (res.aux[..., 1] - delta) / delta)
+            return np.where((g < 0.0) & (g >= -w), g, -np.inf)
+
+        return score
+
     # ----- R_o, one layer per radius
     layers_o: list[_Layer] = []
     cells_o, okc_o = _cells_of(G, x, y)
@@ -602,7 +724,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     seeds_o = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds, restarts[: cfg.restarts_o])
     # later layers start from the previous layer's witnesses: fewer fixed extra seeds (they
     # are there for regions that appear at the larger radius, not connected to the last)
-    seeds_o_next = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds_next_o)
+    seeds_o_next = _SampleSeeds(G, Qo, x, y, cfg.sample_seeds_next_o,
+                                restarts[: cfg.restarts_next_o])
     for k, r in enumerate(radii):
         name = f"observation_{k:02d}"
         stage = f"R_o r={r:.2f}"
@@ -615,7 +738,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
             fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds,
                         seeds_o if k == 0 else seeds_o_next, (lo, hi),
-                        cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries)
+                        cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries,
+                        distinct=cfg.seed_distinct,
+                        miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
+                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)
@@ -638,10 +764,13 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         layers_o.append(lay)
         report(stage, 2 + k, f"{int(lay.feasible.sum())} feasible cells")
 
-    # ----- R_o backward pass: the layers were grown from the smaller radius up; a cell
-    # feasible at r[k+1] but not at r[k] (the outer border, where the area ratio binds,
-    # moves outwards with r) is retried from the r[k+1] witness, then grown and closed
-    for k in range(len(radii) - 2, -1, -1) if cfg.backward_pass else ():
+    # ----- R_o backward pass: the layers were grown from the smaller radius up, each
+    # from the last one's witnesses at the same cell. Views for neighbouring radii and
+    # cells are close in configuration space, so every border cell of r[k] is retried from
+    # the distinct witnesses of the cell and its 8-neighbours at r[k+1] and r[k-1] (the
+    # outer border, where the area ratio binds, moves outwards with r), then the layer is
+    # grown and closed again
+    for k in range(len(radii) - 1, -1, -1) if cfg.backward_pass else ():
         name = f"observation_back_{k:02d}"
         lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
         if lay is None:
@@ -653,23 +782,35 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
             lay = layers_o[k]
             fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
-                        collision_retries=cfg.collision_retries)
+                        collision_retries=cfg.collision_retries, distinct=cfg.seed_distinct,
+                        miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
+                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o)
             fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
                               lay.solves, lay.seconds, lay.seconds_closure)
             fl.seen = fl._neighbour_count()  # grow only where a new cell adds a neighbour
             fl.closed_cnt = fl.seen.copy()  # the forward closure tried the border cells
-            up = layers_o[k + 1]
-            cells = np.argwhere(up.feasible & ~fl.layer.feasible)
-            if len(cells):
-                fl.attempt(cells, up.q[cells[:, 0], cells[:, 1]][:, None, :])
+            adj = [layers_o[kk] for kk in (k + 1, k - 1) if 0 <= kk < len(radii)]
+            n0 = int(fl.layer.feasible.sum())
+            if adj:
+                cells = fl.border()
+                seeds = _layer_seeds(adj, cells, cfg.cross_layer_seeds, cfg.seed_distinct)
+                has = np.isfinite(seeds[:, 0, 0])
+                fl.attempt(cells[has], seeds[has], cfg.collision_retries)
+            if k + 1 < len(radii):
+                # cells further out, feasible at r[k+1]: from that witness
+                up = layers_o[k + 1]
+                far = np.argwhere(up.feasible & ~fl.layer.feasible & (fl.seen == 0))
+                fl.attempt(far, up.q[far[:, 0], far[:, 1]][:, None, :])
+            if int(fl.layer.feasible.sum()) > n0:
                 fl.run()
-                fl.close(None, np.zeros((0, nq)))
+                if cfg.backward_close:
+                    fl.close(None, np.zeros((0, nq)))
             lay = fl.layer
             lay.seconds += time.perf_counter() - t0
             if ckpt:
                 _save_stage(ckpt, name, lay)
         layers_o[k] = lay
-        report(f"R_o r={radii[k]:.2f} (from r={radii[k + 1]:.2f})", total,
+        report(f"R_o r={radii[k]:.2f} (from the adjacent radii)", total,
                f"{int(lay.feasible.sum())} feasible cells")
 
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -4,7 +4,8 @@
   6-D pose error, joint limits by clamping;
 * tool pointing (:func:`solve_pointat_batch`, for EPMC): the point at distance d along the
   tool axis from the tip must be the target, d free in [eps_min, eps_max]; DLS on the
-  3-D error in (q, d) with a null-space pull towards mid-range joints;
+  3-D error in (q, d) with a null-space pull towards mid-range joints, optionally stopped
+  at the first iterate that already satisfies EPMC with a given quality;
 * camera view (:func:`solve_view_batch`, for NSV): gradient ascent of a soft minimum of the
   normalised NSV margins (coverage margin / r, (area ratio - delta) / delta) plus a small
   multiple of the joint-limit margin, from each seed; where it fails, optionally a max-min
@@ -135,15 +136,37 @@ def _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, f
     return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
+@nb.njit(cache=True, inline="always")
+def _epmc_quality(pt, a, d, goal, dmin, dmax, tol_rad):
+    """min(band margin, pointing margin) of the tip pt - d a with axis a for the MPOI goal;
+    < 0 unless EPMC holds."""
+    ex = goal[0] - pt[0] + d * a[0]
+    ey = goal[1] - pt[1] + d * a[1]
+    ez = goal[2] - pt[2] + d * a[2]
+    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dist <= 0.0:
+        return -1.0
+    c = (ex * a[0] + ey * a[1] + ez * a[2]) / dist
+    ang = math.acos(max(-1.0, min(1.0, c)))
+    half = 0.5 * (dmax - dmin)
+    band = min(dist - dmin, dmax - dist) / half
+    return min(band, 1.0 - ang / tol_rad if tol_rad > 0 else 1.0)
+
+
 @nb.njit(cache=True)
 def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lower, upper,
-                 fj, fR, fp, tax, target, dmin, dmax, max_iter, tol, lam, k_null, qout):
+                 fj, fR, fp, tax, target, dmin, dmax, max_iter, tol, lam, k_null, goal, tol_rad,
+                 stop, qout):
     """Levenberg-Marquardt for 'tip + d * axis = target' with d in [dmin, dmax].
 
     d = dmid + dhalf sin(t) keeps d inside the band without clamping; joints are clamped to
     their limits; the damping adapts (halved after a successful step, quadrupled after a
     rejected one). Once the residual is below 1e-3 m a small null-space pull towards
     mid-range joints is added. Each iteration costs one FK (plus one for the trial).
+    With ``stop`` > 0 the iteration ends at the first iterate (the seed included) whose EPMC
+    quality for the MPOI ``goal`` (band and pointing margins, tolerance ``tol_rad``) is at
+    least ``stop``: the valid configuration nearest the seed along the path, which keeps
+    a collision-free seed's clearance where the converged one may collide.
     Returns (d [m], residual [m]) of the best iterate, written to qout.
     """
     nj = q0.shape[0]
@@ -172,6 +195,9 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
                             tax, target, dmid, dhalf, oR, op, a, pt, e)
     for _ in range(max_iter):
         if err < tol:
+            break
+        if stop > 0.0 and _epmc_quality(pt, a, dmid + dhalf * math.sin(t), goal, dmin, dmax,
+                                        tol_rad) >= stop:
             break
         _point_jacobian(oR, op, axis, jtype, support, fj, pt, J)
         ct = dhalf * math.cos(t)
@@ -242,7 +268,7 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
 @nb.njit(cache=True, parallel=True)
 def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot, base_pos,
                    support, lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, max_iter,
-                   tol, lam, k_null, qout, ok, quality, aux):
+                   tol, lam, k_null, stop, qout, ok, quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
         qtmp = np.empty(nj)
@@ -259,7 +285,7 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
                 continue
             _pointat_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
                          support, lower, upper, fj, fR, fp, tax, aims[i, j], eps_min, eps_max,
-                         max_iter, tol, lam, k_null, qtmp)
+                         max_iter, tol, lam, k_null, targets[i], tol_rad, stop, qtmp)
             qout[i, j, :] = qtmp
             _fk(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
             R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
@@ -929,7 +955,8 @@ def _alloc(n: int, s: int, nq: int):
 
 def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarray, *,
                         max_iter: int = 60, tol: float = 1e-4, lam: float = 1e-3,
-                        k_null: float = 0.01, aims: np.ndarray | None = None) -> IKResult:
+                        k_null: float = 0.01, aims: np.ndarray | None = None,
+                        stop: float = 0.0) -> IKResult:
     """EPMC IK: tool tip at distance d in [eps_min, eps_max] from the target, axis through it.
 
     Args:
@@ -938,6 +965,8 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
         seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
         aims: optional points the axis is steered through instead, (n, s, 3) [m]: an aim a
             few mm beside the MPOI uses the pointing tolerance to reach a little further.
+        stop: if > 0, end each solve at the first iterate (the seed included) whose EPMC
+            quality (min of the band and pointing margins, each in [0, 1]) reaches it.
     """
     t = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, t.shape[0])
@@ -953,7 +982,7 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
     _pointat_batch(s, t, a, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
                    robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min, task.eps_max,
                    math.radians(task.pointing_tol_deg), max_iter, tol, lam, k_null,
-                   q, ok, qual, aux)
+                   float(stop), q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 

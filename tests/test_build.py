@@ -125,3 +125,68 @@ def test_b1_builds_with_the_same_code(b1):
         T = _pin_pose(b1, mm.q[i, j], b1.tool)
         assert epmc.epmc(T[:3, 3], T[:3, :3] @ b1.tool_axis, np.array([mm.x[i], mm.y[j], 0.0]),
                          task)
+
+
+def test_distinct_seeds_are_greedy_by_score(rng):
+    """_distinct keeps, best score first, every seed farther than tol (max over joints)
+    from all kept before it: kept seeds are pairwise apart, each dropped one is within tol
+    of a kept one scored at least as high, NaN rows never count, at most n are returned."""
+    from reachmap.build import _distinct
+
+    m, k, nq, tol = 50, 9, 6, 0.05
+    base = rng.normal(size=(m, 3, nq))
+    Q = base[:, rng.integers(0, 3, k)] + rng.uniform(-0.04, 0.04, (m, k, nq))
+    S = rng.normal(size=(m, k))
+    Q[rng.random((m, k)) < 0.2] = np.nan
+    S[np.isnan(Q[:, :, 0])] = -np.inf
+    for n in (1, 2, 9):
+        out = _distinct(Q, S, n, tol)
+        assert out.shape == (m, n, nq)
+        for i in range(m):
+            kept = out[i][np.isfinite(out[i, :, 0])]
+            valid = np.isfinite(Q[i, :, 0])
+            order = np.argsort(-S[i], kind="stable")
+            ref = []
+            for t in order:  # the greedy rule, written out
+                if valid[t] and all(np.max(np.abs(Q[i, t] - p)) > tol for p in ref):
+                    ref.append(Q[i, t])
+            np.testing.assert_array_equal(kept, np.array(ref[:n]).reshape(-1, nq))
+            for a in range(len(kept)):
+                for b in range(a):
+                    assert np.max(np.abs(kept[a] - kept[b])) > tol
+
+
+def test_flood_retries_misses_from_their_best_end_points():
+    """A cell without any valid solution is solved once more from perturbed copies of the
+    end point its miss score ranks best; solved cells are not retried, and the retry's own
+    misses are not retried again."""
+    from reachmap.build import _Flood
+    from reachmap.ik import IKResult
+
+    nq, calls = 3, []
+    goal = np.array([0.5, -0.2, 0.1])
+
+    def solve(cells, seeds):
+        calls.append((cells.copy(), seeds.copy()))
+        n, s, _ = seeds.shape
+        q = seeds.copy()
+        q[:, :, 0] += 0.01  # the "solver" moves every seed a little
+        dist = np.abs(q - goal).max(axis=2)
+        ok = (dist < 0.3) & (cells[:, 0] == 0)[:, None]  # only cell (0, *) can be solved
+        qual = np.where(ok, 1.0 - dist, -np.inf)
+        aux = np.stack([-dist, np.zeros((n, s))], axis=2)
+        return IKResult(q, ok, qual, aux)
+
+    fl = _Flood((2, 1), nq, solve, None, max_seeds=4, limits=(-np.ones(nq), np.ones(nq)),
+                retry_sigma=0.05, miss_copies=3,
+                miss_score=lambda cells, res: res.aux[..., 0], miss_points=1)
+    cells = np.array([[0, 0], [1, 0]])
+    seeds = np.array([[goal + 0.1, goal + 0.9], [goal + 0.8, goal - 0.4]])
+    new = fl.attempt(cells, seeds, retries=1)
+    assert new.tolist() == [True, False]
+    assert len(calls) == 2  # one retry round, not a retry of the retry
+    rc, rs = calls[1]
+    assert rc.tolist() == [[1, 0]]  # only the unsolved cell
+    best_end = (goal - 0.4) + np.array([0.01, 0, 0])  # cell 1's end point nearest the goal
+    assert rs.shape == (1, 3, nq)
+    assert np.all(np.abs(rs[0] - best_end) < 0.3) and not np.allclose(rs[0], best_end)
