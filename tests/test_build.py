@@ -190,3 +190,18 @@ def test_flood_retries_misses_from_their_best_end_points():
     best_end = (goal - 0.4) + np.array([0.01, 0, 0])  # cell 1's end point nearest the goal
     assert rs.shape == (1, 3, nq)
     assert np.all(np.abs(rs[0] - best_end) < 0.3) and not np.allclose(rs[0], best_end)
+
+
+def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
+    """The R_o backward pass (retries from the adjacent radii's witnesses) keeps every
+    cell of the forward pass and adds some on the small map; the added cells' witnesses are
+    among those re-checked by test_observation_witnesses_hold_at_cell_centres."""
+    b = small_map.config["build"]
+    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
+                      n_samples=b["n_samples"], seed=b["seed"], backward_pass=False)
+    fwd = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                     cfg).observation.feasible.astype(bool)
+    full = small_map.observation.feasible.astype(bool)
+    assert b["backward_pass"] is True
+    assert np.all(full >= fwd)
+    assert (full & ~fwd).sum() > 0
