@@ -153,8 +153,6 @@ def _group_seeds(cells: np.ndarray, Q: np.ndarray, per_cell: int, shape) -> tupl
     return np.stack([uniq // shape[1], uniq % shape[1]], 1), seeds
 
 
-
-
 class _Flood:
     """Continuation over one grid layer with a batch solver."""
 
@@ -232,7 +230,7 @@ class _Flood:
                 free = ~self.collide(res.q[idx, cand])
                 best[idx[free]] = cand[free]
                 pending[idx[free]] = False
-            stuck = (best < 0) & res.ok.any(axis=1) & ~self.layer.feasible[i, j]
+            stuck = (best < 0) & res.ok.any(axis=1)  # masked once the layer is updated
             qual_ok = np.where(res.ok, res.quality, -np.inf)
             qual = np.where(best[:, None] >= 0, qual, -np.inf)
             best = np.maximum(best, 0)
@@ -259,8 +257,8 @@ class _Flood:
         if misses and self.miss_score is not None:
             # no valid solution at all: the end points nearest to valid are often a short
             # jump from a valid one (a thin feasible set beside a local optimum); one round
-            sc = np.where(res.ok, -np.inf, self.miss_score(cells, res))
-            sc[~np.isfinite(sc)] = -np.inf
+            sc = self.miss_score(cells, res)
+            sc[~np.isfinite(sc)] = -np.inf  # NaN too
             miss = ~self.layer.feasible[i, j] & ~res.ok.any(axis=1) & np.isfinite(sc).any(
                 axis=1)
             idx = np.nonzero(miss)[0]
@@ -293,19 +291,8 @@ class _Flood:
     def neighbour_seeds(self, cells: np.ndarray, include_self: bool = False) -> np.ndarray:
         """Distinct witnesses of the feasible neighbours of ``cells``, best quality first
         (m, max_seeds, nq), NaN-padded."""
-        nx, ny = self.shape
-        nq = self.layer.q.shape[2]
         offs = ([(0, 0)] if include_self else []) + _NEIGHBOURS
-        Qn = np.full((len(cells), len(offs), nq), np.nan)
-        Sn = np.full((len(cells), len(offs)), -np.inf)
-        for k, (di, dj) in enumerate(offs):
-            i, j = cells[:, 0] + di, cells[:, 1] + dj
-            inb = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-            ii, jj = i[inb], j[inb]
-            f = self.layer.feasible[ii, jj]
-            idx = np.nonzero(inb)[0][f]
-            Qn[idx, k] = self.layer.q[ii[f], jj[f]]
-            Sn[idx, k] = self.layer.quality[ii[f], jj[f]]
+        Qn, Sn = _witnesses(self.layer, cells, offs)
         if self.distinct > 0:
             return _distinct(Qn, Sn, self.max_seeds, self.distinct)
         order = np.argsort(-Sn, axis=1, kind="stable")[:, : self.max_seeds]
@@ -481,25 +468,31 @@ def _distinct(Q: np.ndarray, S: np.ndarray, n: int, tol: float) -> np.ndarray:
     return out
 
 
+def _witnesses(lay: _Layer, cells: np.ndarray,
+               offs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Witnesses Q (m, len(offs), nq) and their qualities S (m, len(offs)) of the cells at
+    the offsets ``offs`` from ``cells`` (m, 2) in ``lay``; NaN / -inf where infeasible or
+    off the grid."""
+    nx, ny = lay.feasible.shape
+    Q = np.full((len(cells), len(offs), lay.q.shape[2]), np.nan)
+    S = np.full((len(cells), len(offs)), -np.inf)
+    for k, (di, dj) in enumerate(offs):
+        i, j = cells[:, 0] + di, cells[:, 1] + dj
+        inb = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        ii, jj = i[inb], j[inb]
+        f = lay.feasible[ii, jj]
+        idx = np.nonzero(inb)[0][f]
+        Q[idx, k] = lay.q[ii[f], jj[f]]
+        S[idx, k] = lay.quality[ii[f], jj[f]]
+    return Q, S
+
+
 def _layer_seeds(layers: list[_Layer], cells: np.ndarray, n: int, tol: float) -> np.ndarray:
     """Distinct witnesses of ``cells`` (m, 2) and their 8-neighbours in ``layers`` (at
     least one), best quality first: (m, n, nq), NaN-padded."""
-    nq = layers[0].q.shape[2]
-    offs = [(0, 0)] + _NEIGHBOURS
-    Q = np.full((len(cells), len(offs) * len(layers), nq), np.nan)
-    S = np.full(Q.shape[:2], -np.inf)
-    for li, lay in enumerate(layers):
-        nx, ny = lay.feasible.shape
-        for o, (di, dj) in enumerate(offs):
-            i, j = cells[:, 0] + di, cells[:, 1] + dj
-            inb = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-            idx = np.nonzero(inb)[0]
-            f = lay.feasible[i[idx], j[idx]]
-            idx = idx[f]
-            c = li * len(offs) + o
-            Q[idx, c] = lay.q[i[idx], j[idx]]
-            S[idx, c] = lay.quality[i[idx], j[idx]]
-    return _distinct(Q, S, n, tol)
+    parts = [_witnesses(lay, cells, [(0, 0)] + _NEIGHBOURS) for lay in layers]
+    return _distinct(np.concatenate([q for q, _ in parts], axis=1),
+                     np.concatenate([sc for _, sc in parts], axis=1), n, tol)
 
 
 def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,

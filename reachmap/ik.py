@@ -137,17 +137,10 @@ def _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, f
 
 
 @nb.njit(cache=True, inline="always")
-def _epmc_quality(pt, a, d, goal, dmin, dmax, tol_rad):
-    """min(band margin, pointing margin) of the tip pt - d a with axis a for the MPOI goal;
-    < 0 unless EPMC holds."""
-    ex = goal[0] - pt[0] + d * a[0]
-    ey = goal[1] - pt[1] + d * a[1]
-    ez = goal[2] - pt[2] + d * a[2]
-    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if dist <= 0.0:
-        return -1.0
-    c = (ex * a[0] + ey * a[1] + ez * a[2]) / dist
-    ang = math.acos(max(-1.0, min(1.0, c)))
+def _epmc_quality(dist, ang, dmin, dmax, tol_rad):
+    """min(band margin, pointing margin), each at most 1, of the tool at distance dist [m]
+    and angle ang [rad] (:func:`~reachmap.epmc._epmc_margins`) from the MPOI; >= 0 iff EPMC
+    holds."""
     half = 0.5 * (dmax - dmin)
     band = min(dist - dmin, dmax - dist) / half
     return min(band, 1.0 - ang / tol_rad if tol_rad > 0 else 1.0)
@@ -190,15 +183,20 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
     a2 = np.empty(3)
     pt2 = np.empty(3)
     e2 = np.empty(3)
+    tip = np.empty(3)
     mu = lam
     err = _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
                             tax, target, dmid, dhalf, oR, op, a, pt, e)
     for _ in range(max_iter):
         if err < tol:
             break
-        if stop > 0.0 and _epmc_quality(pt, a, dmid + dhalf * math.sin(t), goal, dmin, dmax,
-                                        tol_rad) >= stop:
-            break
+        if stop > 0.0:
+            d = dmid + dhalf * math.sin(t)
+            for r in range(3):
+                tip[r] = pt[r] - d * a[r]
+            dist, ang = _epmc_margins(tip, a, goal)
+            if _epmc_quality(dist, ang, dmin, dmax, tol_rad) >= stop:
+                break
         _point_jacobian(oR, op, axis, jtype, support, fj, pt, J)
         ct = dhalf * math.cos(t)
         for r in range(3):
@@ -295,23 +293,27 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
             aux[i, j, 1] = ang
             if eps_min <= dist <= eps_max and ang <= tol_rad:
                 ok[i, j] = True
-                half = 0.5 * (eps_max - eps_min)
-                band = min(dist - eps_min, eps_max - dist) / half
-                angm = 1.0 - ang / tol_rad if tol_rad > 0 else 1.0
-                quality[i, j] = min(_jl_margin(qtmp, lower, upper), band, angm)
+                quality[i, j] = min(_jl_margin(qtmp, lower, upper),
+                                    _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
 
 
 # ------------------------------------------------------------------------------ view
+
+
+@nb.njit(cache=True, inline="always")
+def _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T):
+    """FK of q into the joint frames oR, op and the camera pose T (4, 4)."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+    T[:3, :3] = R
+    T[:3, 3] = p
 
 
 @nb.njit(cache=True)
 def _view_objective(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
                     fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, tau, oR, op, T):
     """Soft-min of normalised NSV margins and joint-limit margin; also returns raw margins."""
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-    T[:3, :3] = R
-    T[:3, 3] = p
+    _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T)
     cov, ratio = _nsv_margins(T, fx, fy, cx, cy, w, h, xc, yc, r)
     g1 = cov / r
     if ratio == np.inf:
@@ -359,10 +361,7 @@ def _pieces_at(T, fx, fy, cx, cy, w, h, xc, yc, r, delta, v):
 def _view_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, fx, fy,
                  cx, cy, w, h, xc, yc, r, delta, oR, op, T, v):
     """:func:`_pieces_at` of the camera pose at q (FK into oR, op and T)."""
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-    T[:3, :3] = R
-    T[:3, 3] = p
+    _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T)
     return _pieces_at(T, fx, fy, cx, cy, w, h, xc, yc, r, delta, v)
 
 
@@ -669,10 +668,7 @@ def _view_quality(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, u
     """(coverage margin [m], area ratio, quality) at q; quality is -inf unless NSV holds,
     else min(coverage / r, (ratio - delta) / delta, joint-limit margin). Leaves the camera
     pose in T."""
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-    T[:3, :3] = R
-    T[:3, 3] = p
+    _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T)
     cov, ratio = _nsv_margins(T, fx, fy, cx, cy, w, h, xc, yc, r)
     if cov >= 0.0 and ratio >= delta and ratio != np.inf:
         return cov, ratio, min(cov / r, (ratio - delta) / delta, _jl_margin(q, lower, upper))
