@@ -73,13 +73,16 @@ class BuildConfig:
     closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
     closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
     closure_refine_seeds_o: int = 6  # ... from the first this many seeds of a border cell
-    closure_occlusion_seeds_o: int = 1  # ... of which this many hidden views are refined with
+    closure_occlusion_seeds_o: int = 2  # ... of which this many hidden views are refined with
     #                                     the body's clearance of the view rays as a margin
     closure_stop_m: float = 0.1  # closure: also stop each R_m solve from a local seed at
     #                              the first iterate of this EPMC quality (0: off)
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
     collision_retries: int = 2  # closure: rounds from perturbed copies of colliding solutions
+    collision_early_o: bool = True  # ... before them, an R_o cell whose every valid view
+    #                                 collides is solved again from the same seeds,
+    #                                 stopping at the first valid view
     closure_perturb_o: int = 0  # closure: perturbed copies of the best neighbour (R_o)
     closure_sigma_o: float = 0.15  # their standard deviation [rad]
     miss_points_o: int = 1  # R_o closures: a border cell left without any valid view is
@@ -96,6 +99,9 @@ class BuildConfig:
     backward_pass: bool = True  # retry R_o border cells from the adjacent radii's witnesses
     cross_layer_seeds: int = 4  # ... at most this many distinct ones per cell
     backward_close: bool = True  # ... then close the layer again
+    backward_same_layer: int = 0  # ... and from this many distinct witnesses of the layer
+    #                               itself (4, with 4 hidden views: +0.04 % cells, +10 s)
+    backward_occlusion_seeds_o: int = 2  # ... refining this many hidden views per cell
     seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
     view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
@@ -164,8 +170,13 @@ class _Flood:
                  perturb_sigma: float = 0.4, collision_retries: int = 0,
                  retry_sigma: float = 0.15, retry_copies: int = 4, distinct: float = 0.0,
                  miss_score: Callable[[np.ndarray, IKResult], np.ndarray] | None = None,
-                 miss_points: int = 1, miss_copies: int = 8):
+                 miss_points: int = 1, miss_copies: int = 8,
+                 early: Callable[[np.ndarray, np.ndarray], IKResult] | None = None):
         self.shape = shape
+        # with retries, a cell whose every valid solution collides is first solved again
+        # from the same seeds with ``early`` (a solver that stops at the first valid
+        # iterate: near a collision-free seed, before the solution climbs into the body)
+        self.early = early
         # near misses: miss_score(cells, res) (m, s) ranks the end points of failed solves
         # (larger: closer to valid); with retries, the best miss_points of a cell that is
         # still infeasible are perturbed and solved again like colliding solutions
@@ -246,6 +257,14 @@ class _Flood:
         parts = []  # (cells to retry, their base points (m, b, nq), keep the bases)
         if self.collide is not None:
             stuck &= ~self.layer.feasible[i, j]
+            if stuck.any() and self.early is not None:
+                idx = np.nonzero(stuck)[0]
+                solve, self.solve = self.solve, self.early
+                try:
+                    new[idx] |= self.attempt(cells[idx], seeds[idx])
+                finally:
+                    self.solve = solve
+                stuck &= ~self.layer.feasible[i, j]
             if stuck.any():
                 # every solution found collides: the collision-free ones are often close
                 # by (a link grazing the body), so restart from perturbed copies of them
@@ -686,12 +705,14 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     report("R_m", 1, f"{int(lay_m.feasible.sum())} feasible cells")
 
     def view_solver(r: float, iters: int, refine_iters: int, refine_seeds: int,
-                    occ_seeds: int) -> Callable[[np.ndarray, np.ndarray], IKResult]:
-        """NSV batch solver for the cells (m, 2) of the layer of radius r [m]."""
+                    occ_seeds: int, good: float = cfg.view_good
+                    ) -> Callable[[np.ndarray, np.ndarray], IKResult]:
+        """NSV batch solver for the cells (m, 2) of the layer of radius r [m] (stops each
+        solve at quality ``good``; 0: at the first valid view)."""
 
         def solve(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
             d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-            return solve_view_batch(robot, d, seeds, max_iter=iters, good=cfg.view_good,
+            return solve_view_batch(robot, d, seeds, max_iter=iters, good=good,
                                     refine_iters=refine_iters, refine_seeds=refine_seeds,
                                     occ_seeds=occ_seeds, n_ring=cfg.occlusion_ring)
 
@@ -734,7 +755,11 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                         cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries,
                         distinct=cfg.seed_distinct,
                         miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
-                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o)
+                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
+                        early=view_solver(r, cfg.closure_iters_o, cfg.closure_refine_o,
+                                          cfg.closure_refine_seeds_o,
+                                          cfg.closure_occlusion_seeds_o, good=0.0)
+                        if cfg.collision_early_o else None)
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)
@@ -777,7 +802,11 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
                         collision_retries=cfg.collision_retries, distinct=cfg.seed_distinct,
                         miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
-                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o)
+                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
+                        early=view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                          cfg.closure_refine_seeds_o,
+                                          cfg.closure_occlusion_seeds_o, good=0.0)
+                        if cfg.collision_early_o else None)
             fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
                               lay.solves, lay.seconds, lay.seconds_closure)
             fl.seen = fl._neighbour_count()  # grow only where a new cell adds a neighbour
@@ -787,8 +816,21 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             if adj:
                 cells = fl.border()
                 seeds = _layer_seeds(adj, cells, cfg.cross_layer_seeds, cfg.seed_distinct)
-                has = np.isfinite(seeds[:, 0, 0])
-                fl.attempt(cells[has], seeds[has], cfg.collision_retries)
+                if cfg.backward_same_layer > 0:
+                    # and from the layer's own neighbours' witnesses, now with this solver
+                    # (a short ascent, then refinement of up to backward_occlusion_seeds_o
+                    # hidden views): at the rear of the body, where the view must clear its
+                    # edge, that is what the forward closure leaves
+                    seeds = np.concatenate([seeds, _layer_seeds(
+                        [fl.layer], cells, cfg.backward_same_layer, cfg.seed_distinct)], 1)
+                has = np.isfinite(seeds[:, :, 0]).any(axis=1)
+                fl.solve = view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                       cfg.closure_refine_seeds_o,
+                                       cfg.backward_occlusion_seeds_o)
+                try:
+                    fl.attempt(cells[has], seeds[has], cfg.collision_retries)
+                finally:
+                    fl.solve = solve_b
             if k + 1 < len(radii):
                 # cells further out, feasible at r[k+1]: from that witness
                 up = layers_o[k + 1]

@@ -679,13 +679,19 @@ def _view_quality(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, u
 def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR, fp,
               fx, fy, cx, cy, w, h, xc, yc, r, delta, box_T, box_half, n_ring, max_iter,
               good, refine_iters, occ_refine, qout, out):
-    """Ascent from q0; keeps the best NSV-feasible, unoccluded iterate.
+    """Ascent from q0; keeps the best NSV-feasible iterate that the body does not hide.
 
-    If ``refine_iters`` > 0 and the ascent ends infeasible, :func:`_view_refine` continues
-    from its end point on the exact quality, until that reaches ``_REFINE_GOOD``.
+    The ascent ignores the body. Of its iterates that were the best so far when reached,
+    the best unoccluded one is kept (the occlusion test runs best first, so usually once).
+    If none is NSV-feasible and ``refine_iters`` > 0, :func:`_view_refine` continues from
+    the end point on the exact quality, until that reaches ``_REFINE_GOOD``. If views were
+    found but all are hidden and ``occ_refine``, the best hidden one is refined with the
+    body's clearance of the view rays as one more margin: first on a coarse ring, then on
+    all ``n_ring`` samples of the occlusion test (a coarse ring misses the edge between
+    its samples).
 
-    Writes qout (best q) and out = (quality, coverage margin, area ratio, feasible flag).
-    Stops early once the quality reaches ``good``.
+    Writes qout (best q) and out = (quality, coverage margin, area ratio, feasible flag,
+    occlusion refinement tried). Stops early once the quality reaches ``good``.
     """
     nj = q0.shape[0]
     oR = np.empty((nj, 3, 3))
@@ -705,15 +711,20 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
     f, cov, ratio, jl = _view_objective(q, parent, rot, pos, axis, jtype, base_rot, base_pos,
                                         lower, upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc,
                                         yc, r, delta, tau, oR, op, T)
+    # the NSV-feasible iterates that were the best so far when reached (rising quality);
+    # the occlusion test is the expensive part: after the ascent, test them best first
+    # (the ascent ignores the body, so it may climb from a visible view into a hidden one)
+    cand_q = np.empty((max_iter + 1, nj))
+    cand = np.empty((max_iter + 1, 3))  # quality, coverage margin, area ratio
+    nc = 0
     for it in range(max_iter + 1):
         if cov >= 0.0 and ratio >= delta and ratio != np.inf:
             qual = min(cov / r, (ratio - delta) / delta, jl)
             if qual > best:
                 best = qual
-                best_q[:] = q
-                best_cov = cov
-                best_ratio = ratio
-                found = True
+                cand_q[nc] = q
+                cand[nc, 0], cand[nc, 1], cand[nc, 2] = qual, cov, ratio
+                nc += 1
                 if best >= good:
                     break
         if it == max_iter:
@@ -752,7 +763,21 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             step *= 0.4
         if not improved:
             break
-    if refine_iters > 0 and not found:
+    best = -np.inf
+    hidden = False  # an NSV-feasible iterate was found, but the body hides it
+    hid_q = q.copy()
+    for c in range(nc - 1, -1, -1):
+        _camera_pose(cand_q[c], parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                     fp, oR, op, T)
+        if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
+            best, best_cov, best_ratio = cand[c, 0], cand[c, 1], cand[c, 2]
+            best_q[:] = cand_q[c]
+            found = True
+            break
+        if not hidden:
+            hidden = True
+            hid_q[:] = cand_q[c]
+    if refine_iters > 0 and not found and not hidden:
         # the feasible set at the map's border is a thin sliver where several margins are
         # active at once: a smoothed ascent stalls beside it, the max-min step does not
         qr = q.copy()
@@ -762,42 +787,44 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
                                              base_pos, lower, upper, fj, fR, fp, fx, fy, cx,
                                              cy, w, h, xc, yc, r, delta, oR, op, T)
-            if qual > best:
-                best = qual
-                best_q[:] = qr
-                best_cov = cov
-                best_ratio = ratio
-                found = True
-        if not found:
-            q[:] = qr
-    if found:
-        # the occlusion test is the expensive part: run it once, on the kept iterate
-        _fk(best_q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-        R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-        if _view_blocked(p, xc, yc, r, box_T, box_half, n_ring):
-            found = False
-            # at the border the body often hides the view: refine again with the body's
-            # clearance of the view rays as one more margin (coarse, then all samples)
-            ring = max(8, n_ring // 8)
-            out[4] = 1.0 if occ_refine and refine_iters > 0 else 0.0
-            while occ_refine and refine_iters > 0 and ring > 0:
-                qr = best_q.copy()
-                if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
-                                upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta,
-                                refine_iters, min(good, _REFINE_GOOD), oR, op, T, box_T,
-                                box_half, ring) < 0.0:
-                    break
-                cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
-                                                 base_pos, lower, upper, fj, fR, fp, fx, fy,
-                                                 cx, cy, w, h, xc, yc, r, delta, oR, op, T)
-                if qual < 0.0:
-                    break
-                best_q[:] = qr
-                if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
-                    best, best_cov, best_ratio = qual, cov, ratio
+            if qual > -np.inf:
+                if _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
+                    hidden = True
+                    hid_q[:] = qr
+                else:
+                    best = qual
+                    best_q[:] = qr
+                    best_cov = cov
+                    best_ratio = ratio
                     found = True
-                    break
-                ring = n_ring // 2 if ring < n_ring // 2 else 0
+        if not found and not hidden:
+            q[:] = qr
+    if hidden and not found:
+        # at the border the body often hides the view: refine the best hidden one again
+        # with the body's clearance of the view rays as one more margin (coarse, then all
+        # samples: of 200 views 3 cm beside valid ones at four border cells of the default
+        # robot, 88 were found when the second round used 64 samples, 159 with all 128)
+        best_q[:] = hid_q
+        ring = max(8, n_ring // 8)
+        out[4] = 1.0 if occ_refine and refine_iters > 0 else 0.0
+        while occ_refine and refine_iters > 0 and ring > 0:
+            qr = best_q.copy()
+            if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                            upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta,
+                            refine_iters, min(good, _REFINE_GOOD), oR, op, T, box_T,
+                            box_half, ring) < 0.0:
+                break
+            cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
+                                             base_pos, lower, upper, fj, fR, fp, fx, fy,
+                                             cx, cy, w, h, xc, yc, r, delta, oR, op, T)
+            if qual < 0.0:
+                break
+            best_q[:] = qr
+            if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
+                best, best_cov, best_ratio = qual, cov, ratio
+                found = True
+                break
+            ring = n_ring if ring < n_ring else 0
     qout[:] = best_q if found else q
     out[0] = best if found else -np.inf
     out[1] = best_cov if found else cov

@@ -53,12 +53,14 @@ def _segment_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, q0: np.
 
 @numba.njit(cache=True, fastmath=False, inline="always")
 def _box_meets_bounds(T: np.ndarray, half: np.ndarray, lo0: float, hi0: float, lo1: float,
-                      hi1: float, lo2: float, hi2: float) -> bool:
-    """Whether the axis-aligned bounds of the box (T (4, 4), half (3,)) meet the bounds
-    [lo0, hi0] x [lo1, hi1] x [lo2, hi2] [m] (a box that misses them misses everything
-    inside them)."""
+                      hi1: float, lo2: float, hi2: float, pad: float = 0.0) -> bool:
+    """Whether the axis-aligned bounds of the box (T (4, 4), half (3,)), grown by ``pad``
+    [m] along each of its own axes, meet the bounds [lo0, hi0] x [lo1, hi1] x [lo2, hi2]
+    [m]. A box that misses them misses everything inside them; with ``pad``, every point
+    inside them has a box-frame Chebyshev distance > pad from the box."""
     for ax in range(3):
-        ext = (abs(T[ax, 0]) * half[0] + abs(T[ax, 1]) * half[1] + abs(T[ax, 2]) * half[2])
+        ext = (abs(T[ax, 0]) * (half[0] + pad) + abs(T[ax, 1]) * (half[1] + pad)
+               + abs(T[ax, 2]) * (half[2] + pad))
         c = T[ax, 3]
         lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
         hi = hi0 if ax == 0 else (hi1 if ax == 1 else hi2)
@@ -83,17 +85,11 @@ def _sample_point(s: int, xc: float, yc: float, r: float, n_ring: int,
         point[0], point[1] = xc + 0.5 * r * math.cos(a), yc + 0.5 * r * math.sin(a)
 
 
-@numba.njit(cache=True, fastmath=False)
-def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.ndarray) -> bool:
-    """Whether the segment p0 -> p1 (3,) [m] meets the closed box (T (4, 4), half (3,)).
-
-    Slab test in the box frame. The last ``_END_TOL`` metres at either end of the segment
-    are excluded, so touching a face with an endpoint is not a hit; grazing a face or an
-    edge elsewhere is.
-    """
-    q0 = np.empty(3)
-    d = np.empty(3)
-    _segment_in_box_frame(p0, p1, T, q0, d)
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _slab_hit(q0: np.ndarray, d: np.ndarray, half: np.ndarray) -> bool:
+    """Slab test of the segment q0 -> q0 + d (3,) [m], given in the box frame, against the
+    box of half extents ``half`` (3,) centred at the frame origin (see
+    :func:`_segment_hits_box`)."""
     length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     if length <= 2.0 * _END_TOL:
         return False
@@ -115,6 +111,41 @@ def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.nd
         if s_lo > s_hi:
             return False
     return True
+
+
+@numba.njit(cache=True, fastmath=False)
+def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: np.ndarray) -> bool:
+    """Whether the segment p0 -> p1 (3,) [m] meets the closed box (T (4, 4), half (3,)).
+
+    Slab test in the box frame. The last ``_END_TOL`` metres at either end of the segment
+    are excluded, so touching a face with an endpoint is not a hit; grazing a face or an
+    edge elsewhere is.
+    """
+    q0 = np.empty(3)
+    d = np.empty(3)
+    _segment_in_box_frame(p0, p1, T, q0, d)
+    return _slab_hit(q0, d, half)
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _in_box_frames(cam_pos: np.ndarray, box_T: np.ndarray, keep: np.ndarray,
+                   qc: np.ndarray) -> None:
+    """The camera centre in the frame of every box with ``keep``, into qc (nb, 3) (the
+    start of :func:`_segment_in_box_frame`, computed once per box)."""
+    for b in range(box_T.shape[0]):
+        if keep[b]:
+            T = box_T[b]
+            for i in range(3):
+                qc[b, i] = (T[0, i] * (cam_pos[0] - T[0, 3]) + T[1, i] * (cam_pos[1] - T[1, 3])
+                            + T[2, i] * (cam_pos[2] - T[2, 3]))
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _direction_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray,
+                            d: np.ndarray) -> None:
+    """d = R^T (p1 - p0) (3,) [m] for the box T (4, 4), as in :func:`_segment_in_box_frame`."""
+    for i in range(3):
+        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -146,13 +177,19 @@ def _view_blocked(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np
         keep[b] = _box_meets_bounds(box_T[b], box_half[b], lo0, hi0, lo1, hi1, lo2, hi2)
     if not keep.any():
         return False
-    box_T = box_T[keep]
-    box_half = box_half[keep]
+    # the same arithmetic as _segment_hits_box, with the camera's box-frame coordinates
+    # computed once per box and no arrays allocated per segment
+    qc = np.empty((nb_, 3))
+    _in_box_frames(cam_pos, box_T, keep, qc)
+    d = np.empty(3)
     point = np.zeros(3)
     for s in range(1 + n_ring + n_ring // 2):
         _sample_point(s, xc, yc, r, n_ring, point)
-        if _ray_blocked(cam_pos, point, box_T, box_half):
-            return True
+        for b in range(nb_):
+            if keep[b]:
+                _direction_in_box_frame(cam_pos, point, box_T[b], d)
+                if _slab_hit(qc[b], d, box_half[b]):
+                    return True
     return False
 
 
@@ -170,14 +207,28 @@ def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: 
     """
     a = np.empty(6)  # lines a_i + b_i t; line 2k is +x_k, line 2k+1 is -x_k
     b = np.empty(6)
-    # the box-frame transform of _segment_in_box_frame, written out as scalars: this is the
-    # inner loop of the refinement, and two small arrays per call cost about 15 % here
+    q0 = np.empty(3)
+    d = np.empty(3)
+    _segment_in_box_frame(p0, p1, T, q0, d)
+    _clearance_lines(q0, d, half, a, b)
+    return _envelope_min(a, b, T, grad)
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _clearance_lines(q0: np.ndarray, d: np.ndarray, half: np.ndarray, a: np.ndarray,
+                     b: np.ndarray) -> None:
+    """The six lines a_i + b_i t (a, b (6,)) of the Chebyshev distance along the segment
+    q0 -> q0 + d (3,) in the box frame: line 2k is x_k - half_k, line 2k+1 is -x_k - half_k.
+    """
     for i in range(3):
-        q0 = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
-              + T[2, i] * (p0[2] - T[2, 3]))
-        d = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
-        a[2 * i], b[2 * i] = q0 - half[i], d
-        a[2 * i + 1], b[2 * i + 1] = -q0 - half[i], -d
+        a[2 * i], b[2 * i] = q0[i] - half[i], d[i]
+        a[2 * i + 1], b[2 * i + 1] = -q0[i] - half[i], -d[i]
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _envelope_min(a: np.ndarray, b: np.ndarray, T: np.ndarray, grad: np.ndarray) -> float:
+    """min over t in [0, 1] of max_i (a_i + b_i t) (see :func:`_segment_box_clearance`) and
+    its derivative with respect to the segment start, into grad (3,)."""
     best = np.inf
     bi, bj, bt, lam = 0, 0, 0.0, 1.0
     for t in (0.0, 1.0):
@@ -199,7 +250,9 @@ def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: 
             f = -np.inf
             for k in range(6):
                 f = max(f, a[k] + b[k] * t)
-            if f < best:
+            # the gradient is that of the two crossing lines: only where they are the
+            # envelope (two lower lines may cross at the same t)
+            if f < best and a[i] + b[i] * t >= f - 1e-12:
                 best, bi, bj, bt = f, i, j, t
                 lam = -b[j] / (b[i] - b[j])  # lam b_i + (1 - lam) b_j = 0
     # d(line k)/d p0 = sign (1 - t) R[:, axis]
@@ -210,31 +263,109 @@ def _segment_box_clearance(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, half: 
     return best
 
 
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _sample_clearance(cam_pos: np.ndarray, point: np.ndarray, box_T: np.ndarray,
+                      box_half: np.ndarray, keep: np.ndarray, qc: np.ndarray, cap: float,
+                      grad: np.ndarray, g: np.ndarray, d: np.ndarray, a: np.ndarray,
+                      b: np.ndarray) -> float:
+    """min(cap, clearance of the segment cam_pos -> point from the boxes with ``keep``);
+    grad (3,) its derivative with respect to cam_pos (zero when capped). ``qc`` (nb, 3):
+    the camera in the box frames (:func:`_in_box_frames`); g, d (3,), a, b (6,): scratch.
+    The same arithmetic as :func:`_segment_box_clearance`."""
+    best = cap
+    grad[:] = 0.0
+    for bx in range(box_T.shape[0]):
+        if keep[bx]:
+            _direction_in_box_frame(cam_pos, point, box_T[bx], d)
+            _clearance_lines(qc[bx], d, box_half[bx], a, b)
+            c = _envelope_min(a, b, box_T[bx], g)
+            if c < best:
+                best = c
+                grad[:] = g
+    return best
+
+
 @numba.njit(cache=True, fastmath=False)
 def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np.ndarray,
                     box_half: np.ndarray, n_ring: int, cap: float, grad: np.ndarray) -> float:
     """Smallest :func:`_segment_box_clearance` [m] over the samples of :func:`_view_blocked`
     (centre, ``n_ring`` boundary points, ``n_ring // 2`` at r / 2) and the boxes, capped
     at ``cap``; grad (3,) gets its derivative with respect to the camera centre (zero when
-    capped). Positive means that sampled test sees the disc unblocked. Boxes farther than
-    ``cap`` from the bounds of the view volume are skipped (their clearance exceeds it).
+    capped). Positive means that sampled test sees the disc unblocked. Boxes whose
+    clearance from the bounds of the view volume exceeds ``cap`` are skipped.
+
+    Exact, but not every sample is evaluated: the clearance of a sample is 1-Lipschitz in
+    the ground point (each point of the segment moves by at most as much, and a Chebyshev
+    distance is 1-Lipschitz). Every 16th sample of a circle is evaluated; then each arc
+    between two evaluated samples is bisected unless that bound (with the arc length,
+    which is >= the chord) shows that no sample inside it can lower the current minimum.
     """
-    lo0, hi0 = min(cam_pos[0], xc - r) - cap, max(cam_pos[0], xc + r) + cap
-    lo1, hi1 = min(cam_pos[1], yc - r) - cap, max(cam_pos[1], yc + r) + cap
-    lo2, hi2 = min(cam_pos[2], 0.0) - cap, max(cam_pos[2], 0.0) + cap
-    best = cap
+    lo0, hi0 = min(cam_pos[0], xc - r), max(cam_pos[0], xc + r)
+    lo1, hi1 = min(cam_pos[1], yc - r), max(cam_pos[1], yc + r)
+    lo2, hi2 = min(cam_pos[2], 0.0), max(cam_pos[2], 0.0)
     grad[:] = 0.0
+    nb_ = box_T.shape[0]
+    keep = np.zeros(nb_, dtype=np.bool_)
+    for bx in range(nb_):
+        # grown by cap along its own axes: growing the view bounds by cap instead would
+        # miss a rotated box whose box-frame (Chebyshev) distance is below cap
+        keep[bx] = _box_meets_bounds(box_T[bx], box_half[bx], lo0, hi0, lo1, hi1, lo2, hi2,
+                                     cap)
+    if not keep.any():
+        return cap
+    qc = np.empty((nb_, 3))
+    _in_box_frames(cam_pos, box_T, keep, qc)
     g = np.empty(3)
+    gs = np.empty(3)
+    d = np.empty(3)
+    la = np.empty(6)
+    lb = np.empty(6)
     point = np.zeros(3)
-    for bx in range(box_T.shape[0]):
-        if not _box_meets_bounds(box_T[bx], box_half[bx], lo0, hi0, lo1, hi1, lo2, hi2):
+    _sample_point(0, xc, yc, r, n_ring, point)
+    best = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g, d, la,
+                             lb)
+    grad[:] = gs
+    n_in = n_ring // 2
+    for circle in range(2):
+        n = n_ring if circle == 0 else n_in
+        if n == 0:
             continue
-        for s in range(1 + n_ring + n_ring // 2):
-            _sample_point(s, xc, yc, r, n_ring, point)
-            c = _segment_box_clearance(cam_pos, point, box_T[bx], box_half[bx], g)
-            if c < best:
-                best = c
-                grad[:] = g
+        s0 = 1 if circle == 0 else 1 + n_ring  # sample index of point k = 0
+        rho = r if circle == 0 else 0.5 * r
+        m = max(1, n // 16)
+        alpha = 2.0 * math.pi * rho / n  # arc between neighbouring samples [m]
+        v = np.empty(n)  # clearances of the samples evaluated so far
+        sa = np.empty(n + 1, dtype=np.int64)  # stack of index intervals (a, b), b <= n
+        sb = np.empty(n + 1, dtype=np.int64)
+        top = 0
+        for k in range(0, n, m):
+            _sample_point(s0 + k, xc, yc, r, n_ring, point)
+            v[k] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g,
+                                     d, la, lb)
+            if v[k] < best:
+                best = v[k]
+                grad[:] = gs
+            sa[top], sb[top] = k, min(k + m, n)
+            top += 1
+        while top > 0:
+            top -= 1
+            ia, ib = sa[top], sb[top]
+            if ib - ia <= 1:
+                continue
+            # every sample strictly between ia and ib is >= max(v_a - alpha (k - ia),
+            # v_b - alpha (ib - k)) (arc >= chord), whose least value is where they cross
+            if 0.5 * (v[ia] + v[ib % n] - alpha * (ib - ia)) - 1e-12 >= best:
+                continue
+            mid = (ia + ib) // 2
+            _sample_point(s0 + mid, xc, yc, r, n_ring, point)
+            v[mid] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g,
+                                       d, la, lb)
+            if v[mid] < best:
+                best = v[mid]
+                grad[:] = gs
+            sa[top], sb[top] = ia, mid
+            sa[top + 1], sb[top + 1] = mid, ib
+            top += 2
     return best
 
 

@@ -192,6 +192,38 @@ def test_flood_retries_misses_from_their_best_end_points():
     assert np.all(np.abs(rs[0] - best_end) < 0.3) and not np.allclose(rs[0], best_end)
 
 
+def test_flood_solves_colliding_cells_again_with_the_early_solver():
+    """A cell whose every valid solution collides is solved again from its own seeds by
+    the early solver (before any perturbed retry); a cell with a free solution is not."""
+    from reachmap.build import _Flood
+    from reachmap.ik import IKResult
+
+    nq, calls = 2, []
+
+    def solver(name, step):
+        def solve(cells, seeds):
+            calls.append((name, cells.copy(), seeds.copy()))
+            q = seeds + step  # the converged solver moves far, the early one a little
+            ok = np.isfinite(q[:, :, 0])
+            return IKResult(q, ok, np.where(ok, 1.0, -np.inf), np.zeros(q.shape[:2] + (2,)))
+        return solve
+
+    def collide(Q):  # the body: every configuration with q0 > 0.5
+        return Q[:, 0] > 0.5
+
+    fl = _Flood((2, 1), nq, solver("full", 0.6), collide, max_seeds=2,
+                limits=(-np.ones(nq), np.ones(nq)), collision_retries=1,
+                early=solver("early", 0.1))
+    cells = np.array([[0, 0], [1, 0]])
+    seeds = np.array([[[0.0, 0.0]], [[-0.5, 0.0]]])  # cell 0 collides when converged
+    new = fl.attempt(cells, seeds, retries=1)
+    assert new.tolist() == [True, True]
+    assert [c[0] for c in calls] == ["full", "early"]
+    assert calls[1][1].tolist() == [[0, 0]]  # only the stuck cell, from its own seeds
+    np.testing.assert_array_equal(calls[1][2], seeds[:1])
+    np.testing.assert_allclose(fl.layer.q[0, 0], [0.1, 0.1])  # the early, free solution
+
+
 def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
     """The R_o backward pass (retries from the adjacent radii's witnesses) keeps every
     cell of the forward pass and adds some on the small map; the added cells' witnesses are

@@ -140,3 +140,100 @@ def test_bad_input_raises_input_error():
         with pytest.raises(InputError):
             O.view_blocked(**{**base, **b})
     assert O.view_blocked(**base)
+
+
+def _rigid(yaw: float, tilt: float, c) -> np.ndarray:
+    T = np.eye(4)
+    ct, st_ = math.cos(tilt), math.sin(tilt)
+    T[:3, :3] = rot_z(yaw) @ np.array([[1.0, 0.0, 0.0], [0.0, ct, -st_], [0.0, st_, ct]])
+    T[:3, 3] = c
+    return T
+
+
+@settings(max_examples=150, deadline=None)
+@given(p0=st.tuples(coord, coord, coord), p1=st.tuples(coord, coord, coord),
+       c=st.tuples(coord, coord, coord), half=st.tuples(*[st.floats(0.1, 0.5)] * 3),
+       yaw=st.floats(-math.pi, math.pi), tilt=st.floats(-math.pi, math.pi),
+       seed=st.integers(0, 2**31 - 1))
+def test_segment_clearance_is_the_min_chebyshev_distance(p0, p1, c, half, yaw, tilt, seed):
+    # jittered: at exactly tied minima (a segment parallel to a face at the same distance
+    # all along) the kernel returns one of the one-sided derivatives
+    jit = np.random.default_rng(seed).normal(0.0, 1e-3, (2, 3))
+    p0, p1, half = np.asarray(p0) + jit[0], np.asarray(p1) + jit[1], np.asarray(half)
+    T = _rigid(yaw, tilt, c)
+    g = np.empty(3)
+    got = O._segment_box_clearance(p0, p1, T, half, g)
+    s = np.linspace(0.0, 1.0, 20001)[:, None]
+    local = (p0 + s * (p1 - p0) - T[:3, 3]) @ T[:3, :3]
+    sampled = np.min(np.max(np.abs(local) - half, axis=1))
+    # piecewise linear in s with slopes <= 2 sqrt(3) m: samples 5e-5 apart
+    assert sampled - 2e-4 <= got <= sampled + 1e-12
+    # derivative with respect to p0, where the function is smooth
+    fd = _smooth_derivative(lambda p: O._segment_box_clearance(p, p1, T, half, np.empty(3)),
+                            p0)
+    if fd is not None:
+        np.testing.assert_allclose(g, fd, atol=1e-5)
+
+
+def _smooth_derivative(f, x: np.ndarray) -> np.ndarray | None:
+    """Finite-difference gradient of f at x, or None at a kink (forward and backward
+    differences at two step sizes disagree)."""
+    fx = f(x)
+    d = [np.array([(f(x + s * e) - fx) / s for e in np.eye(len(x))])
+         for h in (1e-6, 1e-7) for s in (h, -h)]
+    return d[-1] if all(np.allclose(di, d[0], atol=1e-6) for di in d) else None
+
+
+def _brute_clearance(cam, xc, yc, r, box_T, box_half, n_ring, cap):
+    best = cap
+    point = np.zeros(3)
+    g = np.empty(3)
+    for s in range(1 + n_ring + n_ring // 2):
+        O._sample_point(s, xc, yc, r, n_ring, point)
+        for b in range(len(box_T)):
+            best = min(best, O._segment_box_clearance(cam, point, box_T[b], box_half[b], g))
+    return best
+
+
+@settings(max_examples=300, deadline=None)
+@given(cam=st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(0.3, 1.0)),
+       xy=st.tuples(st.floats(-0.8, 0.8), st.floats(-0.8, 0.8)), r=st.floats(0.05, 0.4),
+       n_ring=st.sampled_from([4, 16, 32, 128, 200]), nbox=st.integers(1, 4),
+       seed=st.integers(0, 2**31 - 1), cap=st.floats(0.05, 0.5))
+def test_view_clearance_skips_only_samples_that_cannot_lower_it(cam, xy, r, n_ring, nbox,
+                                                                 seed, cap):
+    # the pruned evaluation must return exactly the minimum over every sample and box
+    rng = np.random.default_rng(seed)
+    T = np.stack([_rigid(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
+                         (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(0, 0.5)))
+                  for _ in range(nbox)])
+    half = rng.uniform(0.02, 0.3, (nbox, 3))
+    cam = np.asarray(cam) + rng.normal(0.0, 1e-3, 3)  # no exact ties (see above)
+    grad = np.empty(3)
+    got = O._view_clearance(cam, xy[0], xy[1], r, T, half, n_ring, cap, grad)
+    assert got == _brute_clearance(cam, xy[0], xy[1], r, T, half, n_ring, cap)
+    # and its gradient is the camera-centre derivative of that minimum
+    fd = _smooth_derivative(lambda p: O._view_clearance(p, xy[0], xy[1], r, T, half, n_ring,
+                                                        cap, np.empty(3)), cam)
+    if fd is not None:
+        np.testing.assert_allclose(grad, fd, atol=1e-5)
+
+
+@settings(max_examples=300, deadline=None)
+@given(cam=st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(0.3, 1.0)),
+       xy=st.tuples(st.floats(-0.8, 0.8), st.floats(-0.8, 0.8)), r=st.floats(0.05, 0.4),
+       n_ring=st.sampled_from([4, 16, 128]), nbox=st.integers(1, 4),
+       seed=st.integers(0, 2**31 - 1))
+def test_view_blocked_is_the_slab_test_of_every_sample(cam, xy, r, n_ring, nbox, seed):
+    rng = np.random.default_rng(seed)
+    T = np.stack([_rigid(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
+                         (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(0, 0.5)))
+                  for _ in range(nbox)])
+    half = rng.uniform(0.02, 0.3, (nbox, 3))
+    cam = np.asarray(cam)
+    point = np.zeros(3)
+    want = False
+    for s in range(1 + n_ring + n_ring // 2):
+        O._sample_point(s, xy[0], xy[1], r, n_ring, point)
+        want |= any(O._segment_hits_box(cam, point, T[b], half[b]) for b in range(nbox))
+    assert O._view_blocked(cam, xy[0], xy[1], r, T, half, n_ring) == want
