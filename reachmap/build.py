@@ -100,7 +100,7 @@ class BuildConfig:
     cross_layer_seeds: int = 4  # ... at most this many distinct ones per cell
     backward_close: bool = True  # ... then close the layer again
     backward_same_layer: int = 0  # ... and from this many distinct witnesses of the layer
-    #                               itself (4, with 4 hidden views: +0.04 % cells, +10 s)
+    #                               itself (4, with 4 hidden views: +0.05 % cells, +19 s)
     backward_occlusion_seeds_o: int = 2  # ... refining this many hidden views per cell
     seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
