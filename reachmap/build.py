@@ -25,7 +25,8 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -259,11 +260,8 @@ class _Flood:
             stuck &= ~self.layer.feasible[i, j]
             if stuck.any() and self.early is not None:
                 idx = np.nonzero(stuck)[0]
-                solve, self.solve = self.solve, self.early
-                try:
+                with self.solving_with(self.early):
                     new[idx] |= self.attempt(cells[idx], seeds[idx])
-                finally:
-                    self.solve = solve
                 stuck &= ~self.layer.feasible[i, j]
             if stuck.any():
                 # every solution found collides: the collision-free ones are often close
@@ -298,6 +296,16 @@ class _Flood:
             P = P.reshape(len(idx), -1, base.shape[2])
             new[idx] |= self.attempt(cells[idx], P, retries - 1, misses=False)
         return new
+
+    @contextmanager
+    def solving_with(self, solve: Callable[[np.ndarray, np.ndarray], IKResult]
+                     ) -> Iterator[None]:
+        """Use ``solve`` as the batch solver inside the ``with`` block."""
+        old, self.solve = self.solve, solve
+        try:
+            yield
+        finally:
+            self.solve = old
 
     def _neighbour_count(self) -> np.ndarray:
         f = np.pad(self.layer.feasible, 1).astype(np.int64)
@@ -356,11 +364,8 @@ class _Flood:
             if len(pool):  # last: the solver may treat the local seeds before it apart
                 parts.append(np.broadcast_to(pool, (len(cells),) + pool.shape))
             seeds = np.concatenate(parts, axis=1)
-            solve, self.solve = self.solve, strong or self.solve
-            try:
+            with self.solving_with(strong or self.solve):
                 new = self.attempt(cells, seeds, self.collision_retries)
-            finally:
-                self.solve = solve
             if not new.any():
                 return
             self.run(progress)
@@ -731,6 +736,19 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
         return score
 
+    def retry_options(r: float, iters: int) -> dict:
+        """The R_o :class:`_Flood` options of the forward layers and the backward pass:
+        distinct seeds, near-miss retries and, with ``collision_early_o``, the re-solve of
+        colliding cells stopping at the first valid view (``iters``: the ascent of the
+        closure solver it stands beside)."""
+        return dict(distinct=cfg.seed_distinct,
+                    miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
+                    miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
+                    early=view_solver(r, iters, cfg.closure_refine_o,
+                                      cfg.closure_refine_seeds_o,
+                                      cfg.closure_occlusion_seeds_o, good=0.0)
+                    if cfg.collision_early_o else None)
+
     # ----- R_o, one layer per radius
     layers_o: list[_Layer] = []
     cells_o, okc_o = _cells_of(G, x, y)
@@ -753,13 +771,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds,
                         seeds_o if k == 0 else seeds_o_next, (lo, hi),
                         cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries,
-                        distinct=cfg.seed_distinct,
-                        miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
-                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
-                        early=view_solver(r, cfg.closure_iters_o, cfg.closure_refine_o,
-                                          cfg.closure_refine_seeds_o,
-                                          cfg.closure_occlusion_seeds_o, good=0.0)
-                        if cfg.collision_early_o else None)
+                        **retry_options(r, cfg.closure_iters_o))
             if k > 0:
                 prev = layers_o[-1]
                 cp = np.argwhere(prev.feasible)
@@ -800,13 +812,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
             lay = layers_o[k]
             fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
-                        collision_retries=cfg.collision_retries, distinct=cfg.seed_distinct,
-                        miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
-                        miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
-                        early=view_solver(r, cfg.view_iters, cfg.closure_refine_o,
-                                          cfg.closure_refine_seeds_o,
-                                          cfg.closure_occlusion_seeds_o, good=0.0)
-                        if cfg.collision_early_o else None)
+                        collision_retries=cfg.collision_retries,
+                        **retry_options(r, cfg.view_iters))
             fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
                               lay.solves, lay.seconds, lay.seconds_closure)
             fl.seen = fl._neighbour_count()  # grow only where a new cell adds a neighbour
@@ -824,13 +831,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                     seeds = np.concatenate([seeds, _layer_seeds(
                         [fl.layer], cells, cfg.backward_same_layer, cfg.seed_distinct)], 1)
                 has = np.isfinite(seeds[:, :, 0]).any(axis=1)
-                fl.solve = view_solver(r, cfg.view_iters, cfg.closure_refine_o,
-                                       cfg.closure_refine_seeds_o,
-                                       cfg.backward_occlusion_seeds_o)
-                try:
+                with fl.solving_with(view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                                 cfg.closure_refine_seeds_o,
+                                                 cfg.backward_occlusion_seeds_o)):
                     fl.attempt(cells[has], seeds[has], cfg.collision_retries)
-                finally:
-                    fl.solve = solve_b
             if k + 1 < len(radii):
                 # cells further out, feasible at r[k+1]: from that witness
                 up = layers_o[k + 1]

@@ -41,14 +41,28 @@ _PARALLEL = 1e-12
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
+def _point_in_box_frame(p: np.ndarray, T: np.ndarray, q: np.ndarray) -> None:
+    """q = R^T (p - o) (3,) [m]: the point p (3,) in the frame of the box T (4, 4)."""
+    for i in range(3):
+        q[i] = (T[0, i] * (p[0] - T[0, 3]) + T[1, i] * (p[1] - T[1, 3])
+                + T[2, i] * (p[2] - T[2, 3]))
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _direction_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray,
+                            d: np.ndarray) -> None:
+    """d = R^T (p1 - p0) (3,) [m]: the direction p0 -> p1 in the frame of the box T (4, 4)."""
+    for i in range(3):
+        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _segment_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray, q0: np.ndarray,
                           d: np.ndarray) -> None:
     """The segment p0 -> p1 (3,) in the frame of the box T (4, 4): start q0 = R^T (p0 - o)
     and direction d = R^T (p1 - p0) [m], written to q0 and d (3,)."""
-    for i in range(3):
-        q0[i] = (T[0, i] * (p0[0] - T[0, 3]) + T[1, i] * (p0[1] - T[1, 3])
-                 + T[2, i] * (p0[2] - T[2, 3]))
-        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
+    _point_in_box_frame(p0, T, q0)
+    _direction_in_box_frame(p0, p1, T, d)
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
@@ -134,28 +148,7 @@ def _in_box_frames(cam_pos: np.ndarray, box_T: np.ndarray, keep: np.ndarray,
     start of :func:`_segment_in_box_frame`, computed once per box)."""
     for b in range(box_T.shape[0]):
         if keep[b]:
-            T = box_T[b]
-            for i in range(3):
-                qc[b, i] = (T[0, i] * (cam_pos[0] - T[0, 3]) + T[1, i] * (cam_pos[1] - T[1, 3])
-                            + T[2, i] * (cam_pos[2] - T[2, 3]))
-
-
-@numba.njit(cache=True, fastmath=False, inline="always")
-def _direction_in_box_frame(p0: np.ndarray, p1: np.ndarray, T: np.ndarray,
-                            d: np.ndarray) -> None:
-    """d = R^T (p1 - p0) (3,) [m] for the box T (4, 4), as in :func:`_segment_in_box_frame`."""
-    for i in range(3):
-        d[i] = T[0, i] * (p1[0] - p0[0]) + T[1, i] * (p1[1] - p0[1]) + T[2, i] * (p1[2] - p0[2])
-
-
-@numba.njit(cache=True, fastmath=False)
-def _ray_blocked(cam_pos: np.ndarray, point: np.ndarray, box_T: np.ndarray,
-                 box_half: np.ndarray) -> bool:
-    """Whether the segment cam_pos -> point meets any of the boxes."""
-    for b in range(box_T.shape[0]):
-        if _segment_hits_box(cam_pos, point, box_T[b], box_half[b]):
-            return True
-    return False
+            _point_in_box_frame(cam_pos, box_T[b], qc[b])
 
 
 @numba.njit(cache=True, fastmath=False)

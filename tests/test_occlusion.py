@@ -32,6 +32,23 @@ def boxes(*specs) -> tuple[np.ndarray, np.ndarray]:
     return T, half
 
 
+def _rigid(yaw: float, tilt: float, c) -> np.ndarray:
+    """Box frame: yaw about z after tilt about x, origin c."""
+    T = np.eye(4)
+    ct, st_ = math.cos(tilt), math.sin(tilt)
+    T[:3, :3] = rot_z(yaw) @ np.array([[1.0, 0.0, 0.0], [0.0, ct, -st_], [0.0, st_, ct]])
+    T[:3, 3] = c
+    return T
+
+
+def _random_boxes(rng: np.random.Generator, nbox: int) -> tuple[np.ndarray, np.ndarray]:
+    """nbox boxes near the origin: frames (nbox, 4, 4), half extents (nbox, 3) [m]."""
+    T = np.stack([_rigid(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
+                         (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(0, 0.5)))
+                  for _ in range(nbox)])
+    return T, rng.uniform(0.02, 0.3, (nbox, 3))
+
+
 def blocked(*specs, **kw) -> bool:
     return O.view_blocked(CAM_POS, CENTER, R, *boxes(*specs), **kw)
 
@@ -101,10 +118,7 @@ coord = st.floats(-1.0, 1.0)
 def test_slab_test_agrees_with_dense_sampling(p0, p1, c, half, yaw, tilt):
     p0, p1, half = np.asarray(p0), np.asarray(p1), np.asarray(half)
     assume(np.linalg.norm(p1 - p0) > 1e-3)  # shorter ones are all "end", never a hit
-    T = np.eye(4)
-    ct, st_ = math.cos(tilt), math.sin(tilt)
-    T[:3, :3] = rot_z(yaw) @ np.array([[1.0, 0.0, 0.0], [0.0, ct, -st_], [0.0, st_, ct]])
-    T[:3, 3] = c
+    T = _rigid(yaw, tilt, c)
     s = np.linspace(0.0, 1.0, 4001)[1:-1, None]
     local = (p0 + s * (p1 - p0) - T[:3, 3]) @ T[:3, :3]
 
@@ -140,14 +154,6 @@ def test_bad_input_raises_input_error():
         with pytest.raises(InputError):
             O.view_blocked(**{**base, **b})
     assert O.view_blocked(**base)
-
-
-def _rigid(yaw: float, tilt: float, c) -> np.ndarray:
-    T = np.eye(4)
-    ct, st_ = math.cos(tilt), math.sin(tilt)
-    T[:3, :3] = rot_z(yaw) @ np.array([[1.0, 0.0, 0.0], [0.0, ct, -st_], [0.0, st_, ct]])
-    T[:3, 3] = c
-    return T
 
 
 @settings(max_examples=150, deadline=None)
@@ -204,10 +210,7 @@ def test_view_clearance_skips_only_samples_that_cannot_lower_it(cam, xy, r, n_ri
                                                                  seed, cap):
     # the pruned evaluation must return exactly the minimum over every sample and box
     rng = np.random.default_rng(seed)
-    T = np.stack([_rigid(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
-                         (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(0, 0.5)))
-                  for _ in range(nbox)])
-    half = rng.uniform(0.02, 0.3, (nbox, 3))
+    T, half = _random_boxes(rng, nbox)
     cam = np.asarray(cam) + rng.normal(0.0, 1e-3, 3)  # no exact ties (see above)
     grad = np.empty(3)
     got = O._view_clearance(cam, xy[0], xy[1], r, T, half, n_ring, cap, grad)
@@ -226,10 +229,7 @@ def test_view_clearance_skips_only_samples_that_cannot_lower_it(cam, xy, r, n_ri
        seed=st.integers(0, 2**31 - 1))
 def test_view_blocked_is_the_slab_test_of_every_sample(cam, xy, r, n_ring, nbox, seed):
     rng = np.random.default_rng(seed)
-    T = np.stack([_rigid(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
-                         (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(0, 0.5)))
-                  for _ in range(nbox)])
-    half = rng.uniform(0.02, 0.3, (nbox, 3))
+    T, half = _random_boxes(rng, nbox)
     cam = np.asarray(cam)
     point = np.zeros(3)
     want = False
