@@ -331,6 +331,16 @@ def get_argument_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _quiet_llvmlite(unraisable, _default=sys.__unraisablehook__) -> None:
+    """``sys.unraisablehook`` after a Ctrl-C: a KeyboardInterrupt inside a numba (LLVM)
+    compilation leaves half-built llvmlite objects whose finalisers fail at exit; their
+    "Exception ignored" tracebacks would follow the one-line message. Other failing
+    finalisers go to the default hook (bound at definition, as module globals may be gone
+    when the hook runs)."""
+    if not (getattr(unraisable.object, "__module__", None) or "").startswith("llvmlite"):
+        _default(unraisable)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = get_argument_parser()
     a = parser.parse_args(argv)
@@ -344,6 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("reachmap: interrupted", file=sys.stderr)
+        sys.unraisablehook = _quiet_llvmlite
         return 130
 
 

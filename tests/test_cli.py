@@ -93,3 +93,40 @@ def test_top_level_cli_script_and_help():
                                                         "--help"]):
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0 and "usage" in r.stdout
+
+
+_INTERRUPT = """
+import sys
+import reachmap.cli as c
+
+class Half:  # like a half-built llvmlite object after a Ctrl-C during compilation
+    def __del__(self):
+        raise AttributeError("'OutputString' object has no attribute '_ptr'")
+
+Half.__module__ = Half.__del__.__module__ = sys.argv[1]
+now = Half()  # finalised after main() returns
+late = Half() if sys.argv[1].startswith("llvmlite") else None  # ... and at exit
+
+def interrupted(a):
+    raise KeyboardInterrupt
+
+class Args:
+    func = staticmethod(interrupted)
+
+c.get_argument_parser = lambda: type("P", (), {"parse_args": lambda self, argv: Args()})()
+rc = c.main([])
+del now
+sys.exit(rc)
+"""
+
+
+@pytest.mark.parametrize("module", ["llvmlite.binding.ffi", "somewhere.else"])
+def test_interrupt_is_one_line_despite_llvmlite_finalisers(module):
+    r = subprocess.run([sys.executable, "-c", _INTERRUPT, module], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 130
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    if module.startswith("llvmlite"):
+        assert lines == ["reachmap: interrupted"]
+    else:  # other failing finalisers are still reported
+        assert lines[0] == "reachmap: interrupted" and "Exception ignored" in r.stderr
