@@ -11,7 +11,13 @@ Algorithm (per map layer: R_m, then R_o for each TROI radius)
    its feasible neighbours' witnesses, best quality first, until no new cell is found. A
    cell that failed is tried again whenever it gains a new feasible neighbour. R_o layer k
    is also seeded with the witnesses of layer k-1.
-3. Every candidate witness is checked within joint limits by the solver, against the real
+3. Backward pass (R_o): every border cell of layer k is retried from the witnesses of
+   layers k+1 and k-1 nearby, then the layer is grown and closed again.
+4. Mirror pass: if the arm is symmetric about B's x-z plane (found and confirmed by FK,
+   :mod:`reachmap.symmetry`), every infeasible cell whose mirror cell (x, -y) is feasible
+   is solved from the mirrored witness, and the layer is grown and closed again; the two
+   halves of the grid were searched independently, so each fills the other's gaps.
+5. Every candidate witness is checked within joint limits by the solver, against the real
    constraint at the cell *centre*, and (unless disabled) collision-free with coal; the
    collision-free candidate of best quality is kept.
 
@@ -48,6 +54,7 @@ from .kinematics import fk_batch
 from .maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
 from .nsv import _area_ratio
 from .robot import RobotModel
+from .symmetry import mirror_index, mirror_signs
 
 ProgressFn = Callable[[str, int, int, str], None]
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -106,6 +113,9 @@ class BuildConfig:
     seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
     view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
+    mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
+    #                      cell of each finished layer whose mirror cell is feasible from
+    #                      the mirrored witness, then grow and close the layer again
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -519,6 +529,39 @@ def _layer_seeds(layers: list[_Layer], cells: np.ndarray, n: int, tol: float) ->
                      np.concatenate([sc for _, sc in parts], axis=1), n, tol)
 
 
+def _mirror_fill(fl: _Flood, signs: np.ndarray, jm: np.ndarray, retries: int,
+                 close: Callable[[], None],
+                 solve: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
+                 rounds: int = 10) -> int:
+    """Solve the infeasible cells of ``fl``'s layer whose mirror cell (column ``jm[j]``
+    of column j; -1: none) is feasible from the mirrored witness ``signs * q`` (with
+    ``solve``, default the layer's solver), grow the layer from the new cells and
+    ``close()`` it; repeat (at most ``rounds`` times) while that adds cells whose mirror
+    cells were not tried yet. Every candidate is checked like any other. Returns the
+    number of cells added."""
+    lay = fl.layer
+    n0 = int(lay.feasible.sum())
+    has = jm >= 0
+    tried = np.zeros(fl.shape, bool)
+    for _ in range(rounds):
+        src = np.zeros(fl.shape, bool)
+        src[:, has] = lay.feasible[:, jm[has]]
+        cells = np.argwhere(src & ~lay.feasible & ~tried)
+        if len(cells) == 0:
+            break
+        tried[cells[:, 0], cells[:, 1]] = True
+        seeds = lay.q[cells[:, 0], jm[cells[:, 1]]] * signs
+        if fl.limits is not None:
+            seeds = np.clip(seeds, *fl.limits)
+        with fl.solving_with(solve or fl.solve):
+            new = fl.attempt(cells, seeds[:, None, :], retries)
+        if not new.any():
+            break
+        fl.run()
+        close()
+    return int(lay.feasible.sum()) - n0
+
+
 def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
                cfg: BuildConfig = BuildConfig(),  # noqa: B008
                progress: ProgressFn | None = None,
@@ -571,6 +614,9 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     G, Qo = G[keep_o], Q[hit_o][keep_o]
     Qm = Q[hit_m]
 
+    # left-right symmetry of the arm: the signs that mirror a configuration (None: none)
+    # (a symmetric arm gets a grid symmetric about y = 0, with or without the mirror pass)
+    signs = mirror_signs(robot.chain, [(robot.tool, robot.tool_axis), (robot.camera, None)])
     res = grid.resolution
     if grid.extent is None:
         # A disc whose image covers delta of the image subtends a solid angle of at least
@@ -599,11 +645,15 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         m = cfg.margin
         ext = (pts[:, 0].min() - m, pts[:, 0].max() + m, pts[:, 1].min() - m,
                pts[:, 1].max() + m)
+        if signs is not None:  # a symmetric arm: a grid symmetric about y = 0
+            e = max(-ext[2], ext[3])
+            ext = (ext[0], ext[1], -e, e)
     else:
         ext = grid.extent
     x = _grid_axis(ext[0], ext[1], res)
     y = _grid_axis(ext[2], ext[3], res)
     shape = (len(x), len(y))
+    jm = mirror_index(y) if signs is not None and cfg.mirror else None
     total = 1 + len(radii)
 
     ckpt = None
@@ -703,6 +753,17 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
         fl.close(strong_m, pool_m,
                  lambda n: report("R_m", 0, f"{n} cells (closure)"))
+        if jm is not None:
+            def mirror_m(c: np.ndarray, sd: np.ndarray) -> IKResult:
+                # the mirrored witness as it is (no iteration), and solved from
+                ev = solve_m(c, sd, 0)
+                res = strong_m(c, sd)
+                return IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
+                    (ev.q, ev.ok, ev.quality, ev.aux), (res.q, res.ok, res.quality, res.aux),
+                    strict=True)))
+
+            _mirror_fill(fl, signs, jm, cfg.collision_retries,
+                         lambda: fl.close(strong_m, pool_m), mirror_m)
         lay_m = fl.layer
         lay_m.seconds = time.perf_counter() - t0
         if ckpt:
@@ -852,6 +913,34 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         report(f"R_o r={radii[k]:.2f} (from the adjacent radii)", total,
                f"{int(lay.feasible.sum())} feasible cells")
 
+    # ----- R_o mirror pass: a cell whose mirror cell is feasible, from its mirrored witness
+    for k in range(len(radii)) if jm is not None else ():
+        name = f"observation_mirror_{k:02d}"
+        lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
+        if lay is None:
+            t0 = time.perf_counter()
+            r = float(radii[k])
+            lay = layers_o[k]
+            fl = _Flood(shape, nq, view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                               cfg.closure_refine_seeds_o,
+                                               cfg.closure_occlusion_seeds_o),
+                        collide, cfg.max_seeds, limits=(lo, hi),
+                        collision_retries=cfg.collision_retries,
+                        **retry_options(r, cfg.view_iters))
+            fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
+                              lay.solves, lay.seconds, lay.seconds_closure)
+            fl.seen = fl._neighbour_count()
+            fl.closed_cnt = fl.seen.copy()
+            _mirror_fill(fl, signs, jm, cfg.collision_retries,
+                         lambda fl=fl: fl.close(None, np.zeros((0, nq))))
+            lay = fl.layer
+            lay.seconds += time.perf_counter() - t0
+            if ckpt:
+                _save_stage(ckpt, name, lay)
+        layers_o[k] = lay
+        report(f"R_o r={radii[k]:.2f} (mirrored)", total,
+               f"{int(lay.feasible.sum())} feasible cells")
+
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         qual = np.where(lay.feasible, lay.quality, np.nan)
         return lay.feasible.copy(), lay.q.copy(), qual
@@ -880,6 +969,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         "solves_manipulation": lay_m.solves,
         "solves_observation": [lay.solves for lay in layers_o],
         "forward_samples": int(len(Q)),
+        "mirror_signs": None if signs is None else [int(v) for v in signs],
         "feasible_touches_grid_border": border,
         "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],
         "quality_definition": {

@@ -60,6 +60,7 @@ class RobotModel:
     body_boxes: BodyBoxes
     excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
     _coll: tuple | None = field(default=None, repr=False, compare=False)
+    _pool: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def nq(self) -> int:
@@ -93,11 +94,14 @@ class RobotModel:
     def collides(self, Q: np.ndarray) -> np.ndarray:
         """Whether each configuration is in collision (coal, through Pinocchio).
 
-        Runs ``pin.computeCollisions`` configuration by configuration (about 15 us each)
-        on a GeometryData whose GJK warm start is disabled (:func:`geometry_data`): coal's
-        cached guess from the previous configuration was measured to miss about 1 in
-        30,000 collisions here (pin 4.1, coal 3.0), and so does
-        ``pin.computeCollisionsInParallel``, which is therefore not used.
+        Batches of at least ``_POOL_MIN`` configurations go to
+        ``pin.computeCollisionsInParallel`` over a ``pin.GeometryPool`` (one
+        GeometryData per thread, numba's thread count); smaller ones to
+        ``pin.computeCollisions`` configuration by configuration (about 15 us each). Every
+        GeometryData has coal's GJK warm start disabled (:func:`geometry_data`): with the
+        cached guess from the previous configuration, coal was measured to miss about 1 in
+        30,000 collisions here (pin 4.1, coal 3.0). Both paths give the same answers (a
+        test compares them); the pool's is about twice as fast on two cores.
 
         Args:
             Q: configurations [rad], shape (n, nq).
@@ -110,6 +114,13 @@ class RobotModel:
         out = np.zeros(n, dtype=bool)
         if n == 0 or len(self.geom.collisionPairs) == 0:
             return out
+        if n >= _POOL_MIN and _threads() > 1:
+            nt = _threads()
+            if self._pool is None or self._pool[0] != nt:
+                self._pool = (nt, geometry_pool(self.model, self.geom, nt))
+            res = pin.computeCollisionsInParallel(nt, self._pool[1], np.asfortranarray(Q.T),
+                                                  True)
+            return np.asarray(res, dtype=bool).reshape(n)
         if self._coll is None:
             self._coll = (self.model.createData(), geometry_data(self.geom))
         data, gdata = self._coll
@@ -130,16 +141,36 @@ class RobotModel:
         return out
 
 
-def geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
-    """GeometryData with coal's GJK warm start disabled, so each query is independent of the
-    previous one (the cached guess made coal miss real collisions)."""
-    gdata = pin.GeometryData(geom)
+def _no_warm_start(gdata: pin.GeometryData) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         for req in gdata.collisionRequests:
             req.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
             req.enable_cached_gjk_guess = False
+
+
+def geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
+    """GeometryData with coal's GJK warm start disabled, so each query is independent of the
+    previous one (the cached guess made coal miss real collisions)."""
+    gdata = pin.GeometryData(geom)
+    _no_warm_start(gdata)
     return gdata
+
+
+def geometry_pool(model: pin.Model, geom: pin.GeometryModel, size: int) -> pin.GeometryPool:
+    """A ``pin.GeometryPool`` of ``size`` model/geometry data copies for
+    ``pin.computeCollisionsInParallel``, each with the GJK warm start disabled."""
+    pool = pin.GeometryPool(model, geom, size)
+    for k in range(pool.size()):
+        _no_warm_start(pool.getGeometryData(k))  # a reference: changed in place
+    return pool
+
+
+def _threads() -> int:
+    """Threads for the pooled collision checks: numba's (the build's thread budget)."""
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 def _frame_id(model: pin.Model, name: str) -> int:
@@ -198,6 +229,7 @@ def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | N
 
 
 GROUND = "ground"
+_POOL_MIN = 64  # batches at least this large are checked by the thread pool
 
 
 def _add_ground(geom: pin.GeometryModel, body_height: float) -> None:

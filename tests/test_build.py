@@ -237,3 +237,30 @@ def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
     assert b["backward_pass"] is True
     assert np.all(full >= fwd)
     assert (full & ~fwd).sum() > 0
+
+
+def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, spot,
+                                                                   spot_source):
+    """spot_z1 is symmetric about B's x-z plane: its grid is, and so is every layer of
+    both maps after the mirror pass; without the pass they are not, and the pass only
+    adds cells (their witnesses are re-checked by the tests above)."""
+    from reachmap.symmetry import mirror_index
+
+    y = small_map.observation.y
+    np.testing.assert_array_equal(mirror_index(y), np.arange(len(y))[::-1])
+    assert small_map.extra["mirror_signs"] == [-1, 1, 1, 1, -1, -1]
+    fm = small_map.manipulation.feasible.astype(bool)
+    fo = small_map.observation.feasible.astype(bool)
+    assert np.array_equal(fm, fm[:, ::-1])
+    assert np.array_equal(fo, fo[:, :, ::-1])
+    b = small_map.config["build"]
+    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
+                      n_samples=b["n_samples"], seed=b["seed"], mirror=False)
+    m = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256, cfg)
+    assert m.extra["mirror_signs"] == [-1, 1, 1, 1, -1, -1]  # found, not used
+    assert np.array_equal(m.observation.y, y)
+    for full, one in [(fm, m.manipulation.feasible), (fo, m.observation.feasible)]:
+        one = one.astype(bool)
+        assert np.all(full >= one)
+    one = m.observation.feasible.astype(bool)
+    assert (one != one[:, :, ::-1]).any()  # the two halves' searches differ

@@ -143,3 +143,34 @@ def test_collision_answer_does_not_depend_on_the_previous_query(spot, rng):
     batch = spot.collides(Q)
     single = np.array([spot.collides(q[None])[0] for q in Q[::-1]])[::-1]
     assert np.array_equal(batch, single)
+
+
+def test_pooled_collision_check_matches_fresh_geometry_data(small_map, spot):
+    """The thread-pool path of ``collides`` (batches of 64 or more, one GeometryData per
+    thread, warm start off) equals a fresh GeometryData per configuration on near-contact
+    configurations, and so does the serial path (one thread). Pinocchio's default pool
+    (warm start on) was measured to miss 13 of 300,000 collisions."""
+    import numba
+    import pinocchio as pin
+
+    from reachmap import robot as R
+
+    mm = small_map.manipulation
+    W = mm.q[mm.feasible]
+    rng = np.random.default_rng(6)
+    Q = np.clip(W[rng.integers(len(W), size=2000)] + rng.normal(0, 0.15, (2000, spot.nq)),
+                spot.chain.lower, spot.chain.upper)
+    data = spot.model.createData()
+    truth = np.array([pin.computeCollisions(spot.model, data, spot.geom,
+                                            pin.GeometryData(spot.geom), q, True) for q in Q])
+    assert 0.05 < truth.mean() < 0.95  # really near contact
+    assert len(Q) >= R._POOL_MIN
+    nt = numba.get_num_threads()
+    try:
+        if numba.config.NUMBA_NUM_THREADS >= 2:
+            numba.set_num_threads(2)
+            assert np.array_equal(spot.collides(Q), truth)  # pooled
+        numba.set_num_threads(1)
+        assert np.array_equal(spot.collides(Q), truth)  # serial
+    finally:
+        numba.set_num_threads(nt)
