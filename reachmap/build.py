@@ -307,6 +307,15 @@ class _Flood:
             new[idx] |= self.attempt(cells[idx], P, retries - 1, misses=False)
         return new
 
+    def resume(self, lay: _Layer) -> None:
+        """Continue from a copy of a finished layer: grow only where a new cell adds a
+        neighbour, close only border cells that gain one (the earlier closure tried the
+        others)."""
+        self.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
+                            lay.solves, lay.seconds, lay.seconds_closure)
+        self.seen = self._neighbour_count()
+        self.closed_cnt = self.seen.copy()
+
     @contextmanager
     def solving_with(self, solve: Callable[[np.ndarray, np.ndarray], IKResult]
                      ) -> Iterator[None]:
@@ -875,10 +884,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
                         collision_retries=cfg.collision_retries,
                         **retry_options(r, cfg.view_iters))
-            fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
-                              lay.solves, lay.seconds, lay.seconds_closure)
-            fl.seen = fl._neighbour_count()  # grow only where a new cell adds a neighbour
-            fl.closed_cnt = fl.seen.copy()  # the forward closure tried the border cells
+            fl.resume(lay)
             adj = [layers_o[kk] for kk in (k + 1, k - 1) if 0 <= kk < len(radii)]
             n0 = int(fl.layer.feasible.sum())
             if adj:
@@ -927,10 +933,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                         collide, cfg.max_seeds, limits=(lo, hi),
                         collision_retries=cfg.collision_retries,
                         **retry_options(r, cfg.view_iters))
-            fl.layer = _Layer(lay.feasible.copy(), lay.q.copy(), lay.quality.copy(),
-                              lay.solves, lay.seconds, lay.seconds_closure)
-            fl.seen = fl._neighbour_count()
-            fl.closed_cnt = fl.seen.copy()
+            fl.resume(lay)
             _mirror_fill(fl, signs, jm, cfg.collision_retries,
                          lambda fl=fl: fl.close(None, np.zeros((0, nq))))
             lay = fl.layer

@@ -212,6 +212,13 @@ def _print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
     if b:
         print(f"built in {b.get('seconds_total', float('nan')):.1f} s from "
               f"{b.get('forward_samples', '?')} forward samples")
+    if b and "mirror_signs" in b:
+        signs = b["mirror_signs"]
+        used = m.config.get("build", {}).get("mirror", False)
+        print("arm symmetric about the x-z plane of B: " + (
+            "no" if signs is None else
+            f"yes (joint signs {' '.join(f'{v:+d}' for v in signs)}; mirror pass "
+            f"{'used' if used else 'not used'})"))
 
 
 def _load(path: str, force: bool = False):

@@ -69,6 +69,8 @@ def test_bad_resolution_is_rejected(value, capsys):
 def test_info_and_classify(small_map_file, capsys):
     code, out, err = _run(["info", str(small_map_file)], capsys)
     assert code == 0 and "R_m (EPMC) feasible area" in out and "II" in out
+    assert "symmetric about the x-z plane of B: yes (joint signs -1 +1 +1 +1 -1 -1; " \
+        "mirror pass used)" in out
     code, out, err = _run(["info", str(small_map_file), "--json"], capsys)
     s = json.loads(out)
     assert s["robot"] == "spot_z1" and s["area_m"] > 0

@@ -117,8 +117,8 @@ def test_mirror_fill_seeds_mirror_cells_with_mirrored_witnesses():
     lay = fl.layer
     for i, j, q in [(0, 0, [0.3, 0.1]), (1, 0, [0.2, 0.2]), (0, 1, [0.0, 0.5])]:
         lay.feasible[i, j], lay.q[i, j], lay.quality[i, j] = True, q, 0.9
-    fl.seen = fl._neighbour_count()
-    fl.closed_cnt = fl.seen.copy()
+    fl.resume(lay)
+    lay = fl.layer
     added = _mirror_fill(fl, signs, np.array([2, 1, 0]), 0, lambda: None)
     cells, seeds = calls[0]
     assert sorted(map(tuple, cells)) == [(0, 2), (1, 2)]
