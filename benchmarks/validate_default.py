@@ -10,7 +10,13 @@ Builds the map with the CLI (``python cli.py build``) if the file is missing, th
 Usage::
 
     python benchmarks/validate_default.py [--map maps/spot_z1.h5] [--samples 400]
-        [--seed 0] [--restarts 16] [--power 100] [--json-out FILE]
+        [--seed 0] [--restarts 16] [--power 100] [--cross-seeds 1 2] [--json-out FILE]
+
+``--cross-seeds`` also builds the same robot with other build seeds (``cli.py build
+--seed N``, into a temporary folder, about 2 minutes each) and counts the border cells of
+the map that those builds solved, their witnesses re-checked
+(:func:`reachmap.validate.cross_check_border`): a stronger lower bound on the false
+negatives than the restart search, which seldom finds the cells the builder misses.
 
 With 400 samples per map and no false negative found, the 95 % Wilson upper bound is
 0.95 %, the smallest sample that can show "at most 1 %".
@@ -22,6 +28,7 @@ import argparse
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -38,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--restarts", type=int, default=16)
     ap.add_argument("--power", type=int, default=100,
                     help="hidden feasible border cells per map for the search power")
+    ap.add_argument("--cross-seeds", type=int, nargs="*", default=[],
+                    help="also build with these build seeds and count the border cells "
+                         "they solve")
     ap.add_argument("--json-out", help="also write every figure to this JSON file")
     a = ap.parse_args(argv)
 
@@ -87,6 +97,31 @@ def main(argv: list[str] | None = None) -> int:
         print("search power (hidden feasible border cells recovered):")
         for r in (pw.manipulation, pw.observation):
             print(f"  {r.describe('hidden cells')} [{r.seconds:.1f} s]", flush=True)
+    cross = {}
+    if a.cross_seeds:
+        union = {"R_m": set(), "R_o": set()}
+        with tempfile.TemporaryDirectory() as tmp:
+            for sd in a.cross_seeds:
+                out = Path(tmp) / f"seed{sd}.h5"
+                tb = time.perf_counter()
+                subprocess.run([sys.executable, str(REPO / "cli.py"), "build", "--robot",
+                                m.robot, "--resolution", str(m.manipulation.resolution),
+                                "--seed", str(sd), "--out", str(out), "--no-progress"],
+                               check=True, cwd=REPO, stdout=subprocess.DEVNULL)
+                tb = time.perf_counter() - tb
+                c = V.cross_check_border(m, load_map(out), _checker=ck)
+                cross[str(sd)] = c.to_dict()
+                print(f"border cells solved by a build with seed {sd} ({tb:.0f} s), its "
+                      "witnesses re-checked:")
+                for r in (c.manipulation, c.observation):
+                    union[r.name].update(map(tuple, r.found_cells))
+                    print(f"  {r.describe()}", flush=True)
+                print(f"  R_o per radius [border, solved]: {c.observation.per_layer}")
+        nb = {"R_m": c.manipulation.sampled, "R_o": c.observation.sampled}
+        for k in ("R_m", "R_o"):
+            print(f"  union of the {len(a.cross_seeds)} builds, {k}: {len(union[k])}/{nb[k]} "
+                  f"border cells = {100 * len(union[k]) / max(nb[k], 1):.2f} %")
+        cross["union"] = {k: int(len(v)) for k, v in union.items()}
     total = time.perf_counter() - t0
     print(f"total {total:.1f} s")
 
@@ -94,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         Path(a.json_out).write_text(json.dumps({
             "map": str(path), "created_utc": m.created_utc, "robot_sha256": m.robot_sha256,
             "witnesses": wr.to_dict(), "false_negatives": fn.to_dict(),
-            "search_power": None if pw is None else pw.to_dict(), "seconds_total": total,
+            "search_power": None if pw is None else pw.to_dict(), "cross_builds": cross,
+            "seconds_total": total,
         }, indent=2, default=float))
     return 0 if wr.ok else 1
 

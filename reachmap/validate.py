@@ -1031,6 +1031,87 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
                        restarts, coll, rng)
 
 
+def _onto(x_from: np.ndarray, x_to: np.ndarray, res: float) -> np.ndarray:
+    """Index in ``x_to`` of every cell centre of ``x_from`` (same resolution), -1 where off
+    that grid, (n_from,) int64."""
+    k = np.rint((x_from - x_to[0]) / res).astype(np.int64)
+    ok = (k >= 0) & (k < len(x_to))
+    ok[ok] &= np.abs(x_to[k[ok]] - x_from[ok]) <= 1e-6
+    return np.where(ok, k, -1)
+
+
+def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None = None,
+                       _checker: _Checker | None = None) -> FNReport:
+    """Count the border cells of ``m`` that another build of the same robot solved.
+
+    Every infeasible cell of ``m`` with a feasible 8-neighbour (the whole border, not a
+    sample) where ``other`` is feasible at the same cell centre (and, for R_o, the same
+    radius) has ``other``'s witness re-checked at that centre with the exact checks of
+    :func:`recheck_witnesses`, run on the robot rebuilt from ``m``'s own texts; the cells
+    where it passes are false negatives of ``m``. Another build (another seed, a stronger
+    configuration) reaches the border along other paths and other IK branches, so this
+    finds misses that the restart search of :func:`estimate_false_negatives` seldom does.
+    It is a lower bound on ``m``'s false negatives.
+
+    Raises:
+        MapFormatError: the maps are of different robots, resolutions or radii.
+    """
+    if other.robot_sha256 != m.robot_sha256:
+        raise MapFormatError(f"the maps are of different robots ({m.robot} "
+                             f"{m.robot_sha256[:12]}..., {other.robot} "
+                             f"{other.robot_sha256[:12]}...)")
+    if list(other.joint_names) != list(m.joint_names):
+        raise MapFormatError("the maps have different joints")
+    t0 = time.perf_counter()
+    ck = _checker or _Checker(m)
+    coll = m.collision_checked if collisions is None else bool(collisions)
+    mm, om, pm, po = m.manipulation, m.observation, other.manipulation, other.observation
+    res = float(mm.x[1] - mm.x[0])
+    for a, b in ((mm.x, pm.x), (mm.y, pm.y), (om.x, po.x), (om.y, po.y)):
+        if len(a) < 2 or len(b) < 2 or abs((b[1] - b[0]) - res) > 1e-9:
+            raise MapFormatError("the maps have different grid resolutions")
+    kr = [int(np.argmin(np.abs(po.r - r))) if np.min(np.abs(po.r - r)) <= 1e-6 else -1
+          for r in om.r]
+
+    def census(name: str, feas: np.ndarray, x: np.ndarray, y: np.ndarray, ofeas: np.ndarray,
+               oq: np.ndarray, ox: np.ndarray, oy: np.ndarray, check) -> FNMapResult:
+        out = FNMapResult(name)
+        ii, jj = _onto(x, ox, res), _onto(y, oy, res)
+        cells = np.argwhere(_border(feas))
+        out.candidates = out.sampled = len(cells)
+        i2, j2 = ii[cells[:, 0]], jj[cells[:, 1]]
+        on = (i2 >= 0) & (j2 >= 0)
+        cand = np.zeros(len(cells), bool)
+        cand[on] = ofeas[i2[on], j2[on]]
+        for c in np.nonzero(cand)[0]:
+            q = oq[i2[c], j2[c]]
+            i, j = int(cells[c, 0]), int(cells[c, 1])
+            if check(q, (x[i], y[j])) and not (coll and bool(ck.collides(q[None])[0])):
+                out.found += 1
+                out.found_cells.append((i, j))
+        return out
+
+    rm = census("R_m", mm.feasible.astype(bool), mm.x, mm.y, pm.feasible.astype(bool), pm.q,
+                pm.x, pm.y, lambda q, xy: ck.check_epmc(q, xy).ok)
+    ro = FNMapResult("R_o")
+    for k, r in enumerate(om.r):
+        if kr[k] < 0:
+            raise MapFormatError(f"radius {r:.3f} m of the first map is not in the other")
+        lay = census("R_o", om.feasible[k].astype(bool), om.x, om.y,
+                     po.feasible[kr[k]].astype(bool), po.q[kr[k]], po.x, po.y,
+                     lambda q, xy, r=float(r): ck.check_nsv(q, xy, r).ok)
+        ro.candidates += lay.candidates
+        ro.sampled += lay.sampled
+        ro.found += lay.found
+        ro.found_cells += [(k, i, j) for i, j in lay.found_cells]
+        ro.per_layer[f"{r:.3f}"] = [lay.sampled, lay.found]
+    dt = time.perf_counter() - t0
+    rm.seconds = ro.seconds = dt
+    return FNReport(rm, ro, samples=0, seed=0, restarts=0,
+                    method="witnesses of another build re-checked on the whole border",
+                    seconds=dt)
+
+
 def estimate_search_power(m: ReachMap, samples: int = 100, seed: int = 0,
                           restarts: int = 16, *, collisions: bool | None = None,
                           _checker: _Checker | None = None) -> FNReport:
@@ -1146,13 +1227,20 @@ def cmd_validate(a: argparse.Namespace) -> int:
           if a.samples > 0 else None)
     pw = (estimate_search_power(m, a.power, a.seed, a.restarts, _checker=ck)
           if a.power > 0 else None)
+    cross = [(p, cross_check_border(m, load_map(p, force=a.force), _checker=ck))
+             for p in a.against]
     if a.json:
         out = {"map": a.map, "witnesses": wr.to_dict(),
                "false_negatives": None if fn is None else fn.to_dict(),
-               "search_power": None if pw is None else pw.to_dict()}
+               "search_power": None if pw is None else pw.to_dict(),
+               "against": {p: c.to_dict() for p, c in cross}}
         print(json.dumps(out, indent=2, default=float))
     else:
         _print_report(a.map, wr, fn, pw)
+        for p, c in cross:
+            print(f"border cells solved by {p} (its witnesses re-checked here):")
+            for r in (c.manipulation, c.observation):
+                print("  " + r.describe("border cells").replace(" candidates)", " in all)"))
     if not wr.ok:
         n = wr.manipulation.failed + wr.observation.failed
         first = (wr.manipulation.failures + wr.observation.failures)[:1]
@@ -1176,7 +1264,7 @@ class _One(argparse.Action):
 
 def add_subparsers(sub: Any) -> None:
     """Register ``reachmap validate MAP [--samples N] [--seed S] [--restarts R] [--power N]
-    [--dense-ring N] [--json] [--force]``."""
+    [--dense-ring N] [--against OTHER.h5]... [--json] [--force]``."""
     from .cli import nonneg_int, positive_int
 
     v = sub.add_parser(
@@ -1197,6 +1285,10 @@ def add_subparsers(sub: Any) -> None:
     v.add_argument("--dense-ring", action=_One, type=nonneg_int, default=0,
                    help="also count views hidden under an occlusion test with N boundary "
                         "samples (e.g. 128; reported, not failed)")
+    v.add_argument("--against", action="append", default=[], metavar="OTHER.h5",
+                   help="also count the border cells of MAP where another build of the "
+                        "same robot (e.g. another --seed) has a witness that passes the "
+                        "checks here: a lower bound on MAP's false negatives (repeatable)")
     v.add_argument("--json", action="store_true", help="print the report as JSON")
     v.add_argument("--force", action="store_true",
                    help="load despite a schema-version mismatch")

@@ -366,3 +366,75 @@ def test_cli_validate_bad_input(tmp_path, capsys):
             main(["validate", "m.h5", *bad])
         assert ex.value.code == 2
         assert bad[0] in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+# ------------------------------------------------------------ cross-check of two builds
+
+
+def _without(m, cells_m, cells_o):
+    """A copy of m with the given cells made infeasible."""
+    mm, om = m.manipulation, m.observation
+    fm, qm, sm = mm.feasible.copy(), mm.q.copy(), mm.quality.copy()
+    fo, qo, so = om.feasible.copy(), om.q.copy(), om.quality.copy()
+    for c in cells_m:
+        fm[c], qm[c], sm[c] = 0, np.nan, np.nan
+    for c in cells_o:
+        fo[c], qo[c], so[c] = 0, np.nan, np.nan
+    return dataclasses.replace(
+        m, manipulation=dataclasses.replace(mm, feasible=fm, q=qm, quality=sm),
+        observation=dataclasses.replace(om, feasible=fo, q=qo, quality=so))
+
+
+def test_cross_check_counts_exactly_the_cells_another_build_solved(clean_map, rng):
+    """Cells removed from a map's inner boundary are found again, every one, from the
+    full map's witnesses; a wrong witness in the other map is not counted; the map
+    against itself has no border cell solved."""
+    same = V.cross_check_border(clean_map, clean_map)
+    assert same.manipulation.found == 0 and same.observation.found == 0
+    assert same.observation.sampled == sum(int(V._border(f).sum())
+                                           for f in clean_map.observation.feasible)
+    im = np.argwhere(V._inner_border(clean_map.manipulation.feasible))
+    io = [(k, *c) for k, f in enumerate(clean_map.observation.feasible)
+          for c in np.argwhere(V._inner_border(f))]
+    cm = [tuple(c) for c in im[rng.choice(len(im), 5, replace=False)]]
+    co = [tuple(int(v) for v in io[i]) for i in rng.choice(len(io), 7, replace=False)]
+    holed = _without(clean_map, cm, co)
+    rep = V.cross_check_border(holed, clean_map)
+    assert sorted(rep.manipulation.found_cells) == sorted(cm)
+    assert sorted(rep.observation.found_cells) == sorted(co)
+    # another grid extent (another build's sampled reach): aligned by cell centres
+    mm, om = clean_map.manipulation, clean_map.observation
+    crop = dataclasses.replace(
+        clean_map,
+        manipulation=dataclasses.replace(mm, x=mm.x[2:], y=mm.y[1:],
+                                         feasible=mm.feasible[2:, 1:], q=mm.q[2:, 1:],
+                                         quality=mm.quality[2:, 1:]),
+        observation=dataclasses.replace(om, x=om.x[2:], y=om.y[1:],
+                                        feasible=om.feasible[:, 2:, 1:], q=om.q[:, 2:, 1:],
+                                        quality=om.quality[:, 2:, 1:]))
+    rep = V.cross_check_border(holed, crop)
+    assert sorted(rep.manipulation.found_cells) == sorted(cm)
+    assert sorted(rep.observation.found_cells) == sorted(co)
+    # plant a wrong witness in the other map at one removed cell of each map
+    other = _without(clean_map, [], [])
+    other.manipulation.q[cm[0]] += 0.5
+    k, i, j = co[0]
+    other.observation.q[k, i, j] = other.observation.q[k, i + 3, j + 3] + 0.7
+    rep = V.cross_check_border(holed, other)
+    assert cm[0] not in rep.manipulation.found_cells and rep.manipulation.found == 4
+    assert co[0] not in rep.observation.found_cells and rep.observation.found == 6
+
+
+def test_cross_check_refuses_another_robot(clean_map):
+    other = dataclasses.replace(clean_map, robot_sha256="0" * 64)
+    with pytest.raises(MapFormatError, match="different robots"):
+        V.cross_check_border(clean_map, other)
+
+
+def test_validate_cli_against(clean_map_file, capsys):
+    code = main(["validate", str(clean_map_file), "--samples", "0", "--against",
+                 str(clean_map_file)])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert f"border cells solved by {clean_map_file}" in out
+    assert re.search(r"R_o: 0/\d+ border cells = 0\.00 %", out)

@@ -10,7 +10,7 @@ from scipy.optimize import minimize
 from reachmap import nsv, occlusion
 from reachmap.ik import _minmax_step, solve_view_batch
 from reachmap.kinematics import fk_batch
-from reachmap.validate import _border
+from reachmap.validate import _border, _inner_border
 
 
 def _objective(v, G, mu, d):
@@ -45,16 +45,19 @@ def test_minmax_step_is_the_qp_optimum(m, rng):
 
 
 def _border_discs(small_map, layer):
+    """The cells on both sides of a layer's boundary, each with up to 8 witnesses of its
+    feasible neighbours (never its own) as seeds. The outer side alone is not enough: on
+    a nearly complete map the solver finds little there, with or without refinement."""
     om = small_map.observation
     f = om.feasible[layer]
-    cells = np.argwhere(_border(f))
+    cells = np.argwhere(_border(f) | _inner_border(f))
     seeds = np.full((len(cells), 8, om.q.shape[-1]), np.nan)
     for c, (i, j) in enumerate(cells):
         k = 0
         for di in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 a, b = i + di, j + dj
-                if 0 <= a < f.shape[0] and 0 <= b < f.shape[1] and f[a, b] and k < 8:
+                if (di, dj) != (0, 0) and 0 <= a < f.shape[0] and 0 <= b < f.shape[1] and f[a, b] and k < 8:
                     seeds[c, k] = om.q[layer, a, b]
                     k += 1
     discs = np.stack([om.x[cells[:, 0]], om.y[cells[:, 1]],
@@ -63,9 +66,9 @@ def _border_discs(small_map, layer):
 
 
 def test_refinement_adds_views_and_every_view_is_valid(small_map, spot):
-    """From the neighbours' witnesses at the border cells of a coarse map, the refinement
-    finds valid views the soft-min ascent alone does not (and never loses one); each one
-    passes the public NSV and occlusion checks at the disc."""
+    """From the neighbours' witnesses at the cells along the boundary of a coarse map, the
+    refinement finds valid views the soft-min ascent alone does not (and never loses one);
+    each one passes the public NSV and occlusion checks at the disc."""
     cam, delta = spot.config.camera, spot.config.task.delta
     bb = spot.body_boxes
     discs, seeds = _border_discs(small_map, len(small_map.observation.r) // 2)
