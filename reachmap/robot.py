@@ -116,14 +116,18 @@ class RobotModel:
             return out
         if n >= _POOL_MIN and _threads() > 1:
             nt = _threads()
-            if self._pool is None or self._pool[0] != nt:
-                self._pool = (nt, geometry_pool(self.model, self.geom, nt))
-            res = pin.computeCollisionsInParallel(nt, self._pool[1], np.asfortranarray(Q.T),
+            # the caches belong to this model and geometry (not to a dataclasses.replace copy)
+            if (self._pool is None or self._pool[0] != nt or self._pool[1] is not self.model
+                    or self._pool[2] is not self.geom):
+                self._pool = (nt, self.model, self.geom,
+                              geometry_pool(self.model, self.geom, nt))
+            res = pin.computeCollisionsInParallel(nt, self._pool[3], np.asfortranarray(Q.T),
                                                   True)
             return np.asarray(res, dtype=bool).reshape(n)
-        if self._coll is None:
-            self._coll = (self.model.createData(), geometry_data(self.geom))
-        data, gdata = self._coll
+        if self._coll is None or self._coll[2] is not self.geom or self._coll[3] is not self.model:
+            self._coll = (self.model.createData(), geometry_data(self.geom), self.geom,
+                          self.model)
+        data, gdata = self._coll[:2]
         for s in range(n):
             out[s] = pin.computeCollisions(self.model, data, self.geom, gdata, Q[s], True)
         return out

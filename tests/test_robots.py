@@ -174,3 +174,28 @@ def test_pooled_collision_check_matches_fresh_geometry_data(small_map, spot):
         assert np.array_equal(spot.collides(Q), truth)  # serial
     finally:
         numba.set_num_threads(nt)
+
+
+def test_collision_caches_follow_the_geometry(spot, rng):
+    """A RobotModel copied with another geometry (dataclasses.replace) does not reuse the
+    collision data or pool of the original: its answers are those of its own geometry."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    from reachmap.robot import geometry_data
+
+    Q = rng.uniform(spot.chain.lower, spot.chain.upper, size=(400, spot.nq))
+    full = spot.collides(Q)  # fills the pool of the original
+    spot.collides(Q[:1])  # and its serial cache
+    geom = spot.geom.copy()
+    pairs = list(geom.collisionPairs)
+    geom.removeAllCollisionPairs()
+    geom.addCollisionPair(pairs[0])  # one pair: collides less often than all of them
+    one = dataclasses.replace(spot, geom=geom)
+    data = spot.model.createData()
+    truth = np.array([pin.computeCollisions(spot.model, data, geom, geometry_data(geom), q,
+                                            True) for q in Q])
+    assert (truth != full).any()
+    assert np.array_equal(one.collides(Q), truth)  # pooled
+    assert np.array_equal(np.array([one.collides(q[None])[0] for q in Q]), truth)  # serial
