@@ -13,11 +13,15 @@ Algorithm (per map layer: R_m, then R_o for each TROI radius)
    is also seeded with the witnesses of layer k-1.
 3. Backward pass (R_o): every border cell of layer k is retried from the witnesses of
    layers k+1 and k-1 nearby, then the layer is grown and closed again.
-4. Mirror pass: if the arm is symmetric about B's x-z plane (found and confirmed by FK,
+4. Branch pass (R_o): every border cell is also solved from the witnesses of its layer
+   within a few cells that belong to another IK branch than its neighbours' witnesses
+   (the flood keeps one witness per cell, so a second-best branch is lost inside a
+   region, even where it would reach further out), then the layer grows and closes.
+5. Mirror pass: if the arm is symmetric about B's x-z plane (found and confirmed by FK,
    :mod:`reachmap.symmetry`), every infeasible cell whose mirror cell (x, -y) is feasible
    is solved from the mirrored witness, and the layer is grown and closed again; the two
    halves of the grid were searched independently, so each fills the other's gaps.
-5. Every candidate witness is checked within joint limits by the solver, against the real
+6. Every candidate witness is checked within joint limits by the solver, against the real
    constraint at the cell *centre*, and (unless disabled) collision-free with coal; the
    collision-free candidate of best quality is kept.
 
@@ -81,14 +85,14 @@ class BuildConfig:
     closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
     closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
     closure_refine_seeds_o: int = 6  # ... from the first this many seeds of a border cell
-    closure_occlusion_seeds_o: int = 2  # ... of which this many hidden views are refined with
+    closure_occlusion_seeds_o: int = 1  # ... of which this many hidden views are refined with
     #                                     the body's clearance of the view rays as a margin
     closure_stop_m: float = 0.1  # closure: also stop each R_m solve from a local seed at
     #                              the first iterate of this EPMC quality (0: off)
     closure_perturb_m: int = 16  # closure: perturbed copies of the best neighbour (R_m)
     closure_sigma_m: float = 0.4  # their standard deviation [rad] (escapes collisions)
     collision_retries: int = 2  # closure: rounds from perturbed copies of colliding solutions
-    collision_early_o: bool = True  # ... before them, an R_o cell whose every valid view
+    collision_early_o: bool = False  # ... before them, an R_o cell whose every valid view
     #                                 collides is solved again from the same seeds,
     #                                 stopping at the first valid view
     closure_perturb_o: int = 0  # closure: perturbed copies of the best neighbour (R_o)
@@ -109,10 +113,16 @@ class BuildConfig:
     backward_close: bool = True  # ... then close the layer again
     backward_same_layer: int = 0  # ... and from this many distinct witnesses of the layer
     #                               itself (4, with 4 hidden views: +0.05 % cells, +19 s)
-    backward_occlusion_seeds_o: int = 2  # ... refining this many hidden views per cell
+    backward_occlusion_seeds_o: int = 1  # ... refining this many hidden views per cell
     seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
     view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
+    branch_seeds_o: int = 2  # last R_o pass: each border cell is also solved from up to this
+    #                          many witnesses of its layer within branch_window cells that
+    #                          differ by > branch_min_rad from all its neighbours' witnesses
+    #                          (another IK branch nearby), then the layer grows and closes
+    branch_window: int = 5  # [cells]
+    branch_min_rad: float = 1.0  # [rad], in some joint
     mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
     #                      cell of each finished layer whose mirror cell is feasible from
     #                      the mirrored witness, then grow and close the layer again
@@ -538,6 +548,40 @@ def _layer_seeds(layers: list[_Layer], cells: np.ndarray, n: int, tol: float) ->
                      np.concatenate([sc for _, sc in parts], axis=1), n, tol)
 
 
+def _branch_seeds(lay: _Layer, cells: np.ndarray, window: int, min_rad: float, n: int,
+                  chunk: int = 2048) -> np.ndarray:
+    """Seeds from another IK branch nearby, (m, n, nq), NaN-padded, for cells (m, 2).
+
+    Candidates are the witnesses of ``lay`` within ``window`` cells (Chebyshev, beyond the
+    8-neighbours) that differ by more than ``min_rad`` [rad] in some joint from every
+    witness of the cell's 8-neighbours: the best-quality one, then the best one more than
+    0.3 rad from it (n = 2). The flood carries one witness per cell, so a branch that is
+    second best inside a region is lost there; this offers it back at the border.
+    """
+    nq = lay.q.shape[2]
+    out = np.full((len(cells), n, nq), np.nan)
+    offs = [(a, b) for a in range(-window, window + 1) for b in range(-window, window + 1)
+            if max(abs(a), abs(b)) > 1]
+    for c0 in range(0, len(cells), chunk):
+        c = cells[c0:c0 + chunk]
+        loc, _ = _witnesses(lay, c, _NEIGHBOURS)  # (m, 8, nq)
+        Qw, Sw = _witnesses(lay, c, offs)  # (m, w, nq), (m, w)
+        with np.errstate(invalid="ignore"):
+            d = np.abs(Qw[:, :, None, :] - loc[:, None, :, :]).max(-1)  # (m, w, 8)
+        d = np.where(np.isnan(d), np.inf, d).min(-1)
+        S = np.where((d > min_rad) & np.isfinite(Sw), Sw, -np.inf)
+        rows = np.arange(len(c))
+        for k in range(n):
+            b = np.argmax(S, axis=1)
+            ok = np.isfinite(S[rows, b])
+            q = Qw[rows, b]
+            out[c0 + rows[ok], k] = q[ok]
+            with np.errstate(invalid="ignore"):
+                near = np.abs(Qw - q[:, None, :]).max(-1) <= 0.3
+            S = np.where(near | ~ok[:, None], -np.inf, S)
+    return out
+
+
 def _mirror_fill(fl: _Flood, signs: np.ndarray, jm: np.ndarray, retries: int,
                  close: Callable[[], None],
                  solve: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
@@ -919,9 +963,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         report(f"R_o r={radii[k]:.2f} (from the adjacent radii)", total,
                f"{int(lay.feasible.sum())} feasible cells")
 
-    # ----- R_o mirror pass: a cell whose mirror cell is feasible, from its mirrored witness
-    for k in range(len(radii)) if jm is not None else ():
-        name = f"observation_mirror_{k:02d}"
+    # ----- last R_o passes: seeds from another IK branch nearby, then the mirror pass (a
+    # cell whose mirror cell is feasible, from its mirrored witness)
+    for k in range(len(radii)) if jm is not None or cfg.branch_seeds_o > 0 else ():
+        name = f"observation_last_{k:02d}"
         lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
         if lay is None:
             t0 = time.perf_counter()
@@ -934,14 +979,23 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                         collision_retries=cfg.collision_retries,
                         **retry_options(r, cfg.view_iters))
             fl.resume(lay)
-            _mirror_fill(fl, signs, jm, cfg.collision_retries,
-                         lambda fl=fl: fl.close(None, np.zeros((0, nq))))
+            if cfg.branch_seeds_o > 0:
+                cells = fl.border()
+                seeds = _branch_seeds(fl.layer, cells, cfg.branch_window, cfg.branch_min_rad,
+                                      cfg.branch_seeds_o)
+                has = np.isfinite(seeds[:, :, 0]).any(axis=1)
+                if fl.attempt(cells[has], seeds[has], cfg.collision_retries).any():
+                    fl.run()
+                    fl.close(None, np.zeros((0, nq)))
+            if jm is not None:
+                _mirror_fill(fl, signs, jm, cfg.collision_retries,
+                             lambda fl=fl: fl.close(None, np.zeros((0, nq))))
             lay = fl.layer
             lay.seconds += time.perf_counter() - t0
             if ckpt:
                 _save_stage(ckpt, name, lay)
         layers_o[k] = lay
-        report(f"R_o r={radii[k]:.2f} (mirrored)", total,
+        report(f"R_o r={radii[k]:.2f} (other branches, mirrored)", total,
                f"{int(lay.feasible.sum())} feasible cells")
 
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

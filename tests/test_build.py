@@ -264,3 +264,31 @@ def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, sp
         assert np.all(full >= one)
     one = m.observation.feasible.astype(bool)
     assert (one != one[:, :, ::-1]).any()  # the two halves' searches differ
+
+
+def test_branch_seeds_pick_another_branch_nearby():
+    """Border-cell seeds from another IK branch: the best witness within the window that
+    differs by more than min_rad from every 8-neighbour witness, then the best one more
+    than 0.3 rad from that one; none where every witness nearby is of the local branch."""
+    from reachmap.build import _branch_seeds, _Layer
+
+    nq, shape = 2, (9, 9)
+    lay = _Layer(np.zeros(shape, bool), np.full(shape + (nq,), np.nan), np.full(shape, -np.inf))
+
+    def put(i, j, q, s):
+        lay.feasible[i, j], lay.q[i, j], lay.quality[i, j] = True, q, s
+
+    put(4, 3, [0.0, 0.0], 0.9)  # the cell's neighbour: the local branch
+    put(4, 1, [0.5, 0.0], 0.95)  # 2 cells away, same branch (0.5 rad): not offered
+    put(1, 4, [3.0, 0.0], 0.2)  # another branch, 3 cells away
+    put(7, 7, [3.1, 0.1], 0.5)  # the same other branch, better, 3 cells away
+    put(0, 0, [3.0, 1.0], 0.1)  # other branch, 1 rad from the best one: the second seed
+    put(8, 8, [3.0, 0.0], 0.99)  # 4 cells away... also within the window of 5
+    cells = np.array([[4, 4]])
+    s = _branch_seeds(lay, cells, window=5, min_rad=1.0, n=2)
+    np.testing.assert_allclose(s[0, 0], [3.0, 0.0])  # best quality of the other branch
+    np.testing.assert_allclose(s[0, 1], [3.0, 1.0])  # best one > 0.3 rad from it
+    s = _branch_seeds(lay, cells, window=2, min_rad=1.0, n=2)  # none within 2 cells
+    assert np.isnan(s).all()
+    s = _branch_seeds(lay, cells, window=5, min_rad=3.5, n=1)  # nothing that different
+    assert np.isnan(s).all()
