@@ -13,6 +13,7 @@ from reachmap.build import BuildConfig, build_maps
 from reachmap.classify import classify
 from reachmap.config import GridConfig
 from reachmap.ik import solve_pointat_batch
+from reachmap.kinematics import fk_batch
 
 
 def _pin_pose(robot, q, frame):
@@ -226,17 +227,32 @@ def test_flood_solves_colliding_cells_again_with_the_early_solver():
 
 def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
     """The R_o backward pass (retries from the adjacent radii's witnesses) keeps every
-    cell of the forward pass and adds some on the small map; the added cells' witnesses are
-    among those re-checked by test_observation_witnesses_hold_at_cell_centres."""
+    cell of the forward pass and adds some on the small map (both built without the later
+    branch and mirror passes, which would fill the same gaps); the witnesses of the
+    default build are re-checked by test_observation_witnesses_hold_at_cell_centres, and
+    the backward pass's own ones here."""
     b = small_map.config["build"]
-    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
-                      n_samples=b["n_samples"], seed=b["seed"], backward_pass=False)
-    fwd = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
-                     cfg).observation.feasible.astype(bool)
-    full = small_map.observation.feasible.astype(bool)
     assert b["backward_pass"] is True
-    assert np.all(full >= fwd)
-    assert (full & ~fwd).sum() > 0
+
+    def build(backward):
+        cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30,
+                                          r_step=0.10),
+                          n_samples=b["n_samples"], seed=b["seed"], backward_pass=backward,
+                          branch_seeds_o=0, mirror=False)
+        return build_maps(spot, spot_source.urdf_text, spot_source.toml_text,
+                          spot_source.sha256, cfg).observation
+
+    fwd, full = build(False), build(True)
+    f, g = fwd.feasible.astype(bool), full.feasible.astype(bool)
+    assert np.all(g >= f)
+    added = np.argwhere(g & ~f)
+    assert len(added) > 0
+    cam, delta = spot.config.camera, spot.config.task.delta
+    for k, i, j in added:
+        T = fk_batch(spot.chain, spot.camera, full.q[k, i, j][None])[0]
+        c, r = np.array([full.x[i], full.y[j]]), float(full.r[k])
+        assert nsv.coverage_margin(T, cam, c, r) >= 0.0
+        assert nsv.area_ratio(T, cam, c, r) >= delta
 
 
 def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, spot,
