@@ -908,6 +908,23 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         layers_o.append(lay)
         report(stage, 2 + k, f"{int(lay.feasible.sum())} feasible cells")
 
+    def continuation(k: int) -> _Flood:
+        """A flood that continues the finished R_o layer k (the backward and last passes):
+        the closures' solver, their retries, grown only from new cells."""
+        r = float(radii[k])
+        fl = _Flood(shape, nq, view_solver(r, cfg.view_iters, cfg.closure_refine_o,
+                                           cfg.closure_refine_seeds_o,
+                                           cfg.closure_occlusion_seeds_o),
+                    collide, cfg.max_seeds, limits=(lo, hi),
+                    collision_retries=cfg.collision_retries,
+                    **retry_options(r, cfg.view_iters))
+        fl.resume(layers_o[k])
+        return fl
+
+    def close_again(fl: _Flood) -> None:
+        """Close a continued layer with its own solver and no random restarts."""
+        fl.close(None, np.zeros((0, nq)))
+
     # ----- R_o backward pass: the layers were grown from the smaller radius up, each
     # from the last one's witnesses at the same cell. Views for neighbouring radii and
     # cells are close in configuration space, so every border cell of r[k] is retried from
@@ -920,15 +937,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         if lay is None:
             t0 = time.perf_counter()
             r = float(radii[k])
-
-            solve_b = view_solver(r, cfg.view_iters, cfg.closure_refine_o,
-                                  cfg.closure_refine_seeds_o, cfg.closure_occlusion_seeds_o)
-
-            lay = layers_o[k]
-            fl = _Flood(shape, nq, solve_b, collide, cfg.max_seeds, limits=(lo, hi),
-                        collision_retries=cfg.collision_retries,
-                        **retry_options(r, cfg.view_iters))
-            fl.resume(lay)
+            fl = continuation(k)
             adj = [layers_o[kk] for kk in (k + 1, k - 1) if 0 <= kk < len(radii)]
             n0 = int(fl.layer.feasible.sum())
             if adj:
@@ -954,7 +963,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             if int(fl.layer.feasible.sum()) > n0:
                 fl.run()
                 if cfg.backward_close:
-                    fl.close(None, np.zeros((0, nq)))
+                    close_again(fl)
             lay = fl.layer
             lay.seconds += time.perf_counter() - t0
             if ckpt:
@@ -970,15 +979,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
         if lay is None:
             t0 = time.perf_counter()
-            r = float(radii[k])
-            lay = layers_o[k]
-            fl = _Flood(shape, nq, view_solver(r, cfg.view_iters, cfg.closure_refine_o,
-                                               cfg.closure_refine_seeds_o,
-                                               cfg.closure_occlusion_seeds_o),
-                        collide, cfg.max_seeds, limits=(lo, hi),
-                        collision_retries=cfg.collision_retries,
-                        **retry_options(r, cfg.view_iters))
-            fl.resume(lay)
+            fl = continuation(k)
             if cfg.branch_seeds_o > 0:
                 cells = fl.border()
                 seeds = _branch_seeds(fl.layer, cells, cfg.branch_window, cfg.branch_min_rad,
@@ -986,10 +987,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 has = np.isfinite(seeds[:, :, 0]).any(axis=1)
                 if fl.attempt(cells[has], seeds[has], cfg.collision_retries).any():
                     fl.run()
-                    fl.close(None, np.zeros((0, nq)))
+                    close_again(fl)
             if jm is not None:
                 _mirror_fill(fl, signs, jm, cfg.collision_retries,
-                             lambda fl=fl: fl.close(None, np.zeros((0, nq))))
+                             lambda fl=fl: close_again(fl))
             lay = fl.layer
             lay.seconds += time.perf_counter() - t0
             if ckpt:

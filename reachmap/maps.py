@@ -135,3 +135,15 @@ def lookup(x: np.ndarray, y: np.ndarray, feasible: np.ndarray, pts: np.ndarray) 
     out = np.zeros(len(pts), dtype=bool)
     out[ok] = feasible[i[ok], j[ok]]
     return out
+
+
+def grid_index(values: np.ndarray, axis: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Index on a uniformly spaced grid axis (n,) [m] of each value (k,) [m] that is one of
+    its points (within ``tol``), -1 for the others, (k,) int64."""
+    values = np.asarray(values, dtype=float)
+    res = axis[1] - axis[0] if len(axis) > 1 else 1.0
+    k = np.rint((values - axis[0]) / res).astype(np.int64)
+    ok = (k >= 0) & (k < len(axis))
+    k = np.where(ok, k, 0)
+    ok &= np.abs(axis[k] - values) <= tol
+    return np.where(ok, k, -1)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import PRISMATIC, Chain, Frame, fk_batch
+from .maps import grid_index
 
 MIRROR = np.diag([1.0, -1.0, 1.0])  # reflection of B across its x-z plane
 
@@ -87,9 +88,4 @@ def mirror_signs(chain: Chain, frames: list[tuple[Frame, np.ndarray | None]],
 def mirror_index(y: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     """For a grid axis y (ny,) [m], the index of -y[j] on it, or -1 where -y[j] is off the
     grid or not a grid point, (ny,) int64."""
-    res = y[1] - y[0] if len(y) > 1 else 1.0
-    k = np.rint((-y - y[0]) / res).astype(np.int64)
-    ok = (k >= 0) & (k < len(y))
-    k = np.where(ok, k, 0)
-    ok &= np.abs(y[k] + y) <= tol
-    return np.where(ok, k, -1)
+    return grid_index(-y, y, tol)

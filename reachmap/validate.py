@@ -57,7 +57,7 @@ from . import nsv as _nsv
 from . import occlusion as _occ
 from .errors import MapFormatError
 from .mapio import robot_sha256
-from .maps import ReachMap
+from .maps import ReachMap, grid_index
 from .robot import RobotModel
 from .robots import robot_from_texts
 
@@ -1031,15 +1031,6 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
                        restarts, coll, rng)
 
 
-def _onto(x_from: np.ndarray, x_to: np.ndarray, res: float) -> np.ndarray:
-    """Index in ``x_to`` of every cell centre of ``x_from`` (same resolution), -1 where off
-    that grid, (n_from,) int64."""
-    k = np.rint((x_from - x_to[0]) / res).astype(np.int64)
-    ok = (k >= 0) & (k < len(x_to))
-    ok[ok] &= np.abs(x_to[k[ok]] - x_from[ok]) <= 1e-6
-    return np.where(ok, k, -1)
-
-
 def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None = None,
                        _checker: _Checker | None = None) -> FNReport:
     """Count the border cells of ``m`` that another build of the same robot solved.
@@ -1076,7 +1067,7 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
     def census(name: str, feas: np.ndarray, x: np.ndarray, y: np.ndarray, ofeas: np.ndarray,
                oq: np.ndarray, ox: np.ndarray, oy: np.ndarray, check) -> FNMapResult:
         out = FNMapResult(name)
-        ii, jj = _onto(x, ox, res), _onto(y, oy, res)
+        ii, jj = grid_index(x, ox), grid_index(y, oy)
         cells = np.argwhere(_border(feas))
         out.candidates = out.sampled = len(cells)
         i2, j2 = ii[cells[:, 0]], jj[cells[:, 1]]

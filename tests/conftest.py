@@ -65,3 +65,12 @@ def report_line(pytestconfig, line: str) -> None:
         with cap.global_and_fixture_disabled():
             tr.write_line("")
             tr.write_line(line)
+
+
+def near_contact_configs(m, robot, n: int, seed: int) -> np.ndarray:
+    """n configurations (n, nq) near contact: the map's R_m witnesses, each perturbed by
+    0.15 rad (normal) in every joint, clipped to the joint limits."""
+    W = m.manipulation.q[m.manipulation.feasible.astype(bool)]
+    rng = np.random.default_rng(seed)
+    return np.clip(W[rng.integers(len(W), size=n)] + rng.normal(0, 0.15, (n, robot.nq)),
+                   robot.chain.lower, robot.chain.upper)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import near_contact_configs
 
 from reachmap.config import CameraConfig, GridConfig, RobotConfig
 from reachmap.errors import ConfigError, FrameNotFound, RobotModelError
@@ -155,11 +156,7 @@ def test_pooled_collision_check_matches_fresh_geometry_data(small_map, spot):
 
     from reachmap import robot as R
 
-    mm = small_map.manipulation
-    W = mm.q[mm.feasible]
-    rng = np.random.default_rng(6)
-    Q = np.clip(W[rng.integers(len(W), size=2000)] + rng.normal(0, 0.15, (2000, spot.nq)),
-                spot.chain.lower, spot.chain.upper)
+    Q = near_contact_configs(small_map, spot, 2000, seed=6)
     data = spot.model.createData()
     truth = np.array([pin.computeCollisions(spot.model, data, spot.geom,
                                             pin.GeometryData(spot.geom), q, True) for q in Q])

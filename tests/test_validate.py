@@ -10,6 +10,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import near_contact_configs
 
 from reachmap import nsv
 from reachmap import validate as V
@@ -142,11 +143,7 @@ def test_collision_check_matches_fresh_geometry_data(small_map, spot):
     import pinocchio as pin
 
     ck = V._Checker(small_map)
-    mm = small_map.manipulation
-    W = mm.q[mm.feasible]
-    rng = np.random.default_rng(5)
-    Q = np.clip(W[rng.integers(len(W), size=1500)] + rng.normal(0, 0.15, (1500, spot.nq)),
-                spot.chain.lower, spot.chain.upper)
+    Q = near_contact_configs(small_map, spot, 1500, seed=5)
     data = ck.model.createData()
     truth = []
     for q in Q:

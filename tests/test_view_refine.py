@@ -57,7 +57,8 @@ def _border_discs(small_map, layer):
         for di in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 a, b = i + di, j + dj
-                if (di, dj) != (0, 0) and 0 <= a < f.shape[0] and 0 <= b < f.shape[1] and f[a, b] and k < 8:
+                inside = 0 <= a < f.shape[0] and 0 <= b < f.shape[1]
+                if (di, dj) != (0, 0) and inside and f[a, b] and k < 8:
                     seeds[c, k] = om.q[layer, a, b]
                     k += 1
     discs = np.stack([om.x[cells[:, 0]], om.y[cells[:, 1]],
