@@ -116,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                 for r in (c.manipulation, c.observation):
                     union[r.name].update(map(tuple, r.found_cells))
                     print(f"  {r.describe()}", flush=True)
+                    print(f"    {r.describe_quality()}")
                 print(f"  R_o per radius [border, solved]: {c.observation.per_layer}")
         nb = {"R_m": c.manipulation.sampled, "R_o": c.observation.sampled}
         for k in ("R_m", "R_o"):

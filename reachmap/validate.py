@@ -228,6 +228,9 @@ class FNMapResult:
         sampled_cells: every searched cell, same form.
         per_layer: for R_o, ``{r: [sampled, found]}`` with r [m] as a string key.
         seconds: wall time of the search [s].
+        found_quality: with :func:`cross_check_border`, the other build's stored quality
+            of each found cell's witness (the map's ``quality``: its least normalised
+            margin, so how far inside every constraint the cell is), same order.
     """
 
     name: str
@@ -238,6 +241,7 @@ class FNMapResult:
     sampled_cells: list[tuple[int, ...]] = field(default_factory=list)
     per_layer: dict[str, list[int]] = field(default_factory=dict)
     seconds: float = 0.0
+    found_quality: list[float] = field(default_factory=list)
 
     @property
     def rate(self) -> float:
@@ -257,6 +261,18 @@ class FNMapResult:
         return (f"{self.name}: {self.found}/{self.sampled} {what} = {100 * self.rate:.2f} % "
                 f"(95% Wilson CI {100 * lo:.2f}-{100 * hi:.2f} %; {self.candidates} "
                 f"candidates)")
+
+    def describe_quality(self, at: tuple[float, ...] = (0.001, 0.01)) -> str:
+        """One line on :attr:`found_quality`: its median and how many found cells have a
+        witness at least ``at`` inside every constraint, in percent of the candidates."""
+        v = np.asarray(self.found_quality, dtype=float)
+        if len(v) == 0:
+            return f"{self.name}: no cell found"
+        parts = [f"{int((v >= t).sum())} with quality >= {t:g} "
+                 f"({100 * float((v >= t).sum()) / max(self.candidates, 1):.2f} %)"
+                 for t in at]
+        return (f"{self.name}: other build's witness quality of the {len(v)} found cells: "
+                f"median {float(np.median(v)):.2g}; " + ", ".join(parts))
 
 
 @dataclass
@@ -1065,7 +1081,8 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
           for r in om.r]
 
     def census(name: str, feas: np.ndarray, x: np.ndarray, y: np.ndarray, ofeas: np.ndarray,
-               oq: np.ndarray, ox: np.ndarray, oy: np.ndarray, check) -> FNMapResult:
+               oq: np.ndarray, oqual: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+               check) -> FNMapResult:
         out = FNMapResult(name)
         ii, jj = grid_index(x, ox), grid_index(y, oy)
         cells = np.argwhere(_border(feas))
@@ -1080,21 +1097,23 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
             if check(q, (x[i], y[j])) and not (coll and bool(ck.collides(q[None])[0])):
                 out.found += 1
                 out.found_cells.append((i, j))
+                out.found_quality.append(float(oqual[i2[c], j2[c]]))
         return out
 
     rm = census("R_m", mm.feasible.astype(bool), mm.x, mm.y, pm.feasible.astype(bool), pm.q,
-                pm.x, pm.y, lambda q, xy: ck.check_epmc(q, xy).ok)
+                pm.quality, pm.x, pm.y, lambda q, xy: ck.check_epmc(q, xy).ok)
     ro = FNMapResult("R_o")
     for k, r in enumerate(om.r):
         if kr[k] < 0:
             raise MapFormatError(f"radius {r:.3f} m of the first map is not in the other")
         lay = census("R_o", om.feasible[k].astype(bool), om.x, om.y,
-                     po.feasible[kr[k]].astype(bool), po.q[kr[k]], po.x, po.y,
-                     lambda q, xy, r=float(r): ck.check_nsv(q, xy, r).ok)
+                     po.feasible[kr[k]].astype(bool), po.q[kr[k]], po.quality[kr[k]],
+                     po.x, po.y, lambda q, xy, r=float(r): ck.check_nsv(q, xy, r).ok)
         ro.candidates += lay.candidates
         ro.sampled += lay.sampled
         ro.found += lay.found
         ro.found_cells += [(k, i, j) for i, j in lay.found_cells]
+        ro.found_quality += lay.found_quality
         ro.per_layer[f"{r:.3f}"] = [lay.sampled, lay.found]
     dt = time.perf_counter() - t0
     rm.seconds = ro.seconds = dt
@@ -1232,6 +1251,8 @@ def cmd_validate(a: argparse.Namespace) -> int:
             print(f"border cells solved by {p} (its witnesses re-checked here):")
             for r in (c.manipulation, c.observation):
                 print("  " + r.describe("border cells").replace(" candidates)", " in all)"))
+            for r in (c.manipulation, c.observation):
+                print("  " + r.describe_quality())
     if not wr.ok:
         n = wr.manipulation.failed + wr.observation.failed
         first = (wr.manipulation.failures + wr.observation.failures)[:1]

@@ -399,6 +399,15 @@ def test_cross_check_counts_exactly_the_cells_another_build_solved(clean_map, rn
     rep = V.cross_check_border(holed, clean_map)
     assert sorted(rep.manipulation.found_cells) == sorted(cm)
     assert sorted(rep.observation.found_cells) == sorted(co)
+    # with the other map's quality of each found witness, in the same order
+    assert rep.manipulation.found_quality == [
+        float(clean_map.manipulation.quality[c]) for c in rep.manipulation.found_cells]
+    assert rep.observation.found_quality == [
+        float(clean_map.observation.quality[c]) for c in rep.observation.found_cells]
+    v = np.array(rep.observation.found_quality)
+    line = rep.observation.describe_quality((0.0, float(np.median(v))))
+    assert f"{len(v)} found cells" in line and f"{len(v)} with quality >= 0 (" in line
+    assert f"{int((v >= np.median(v)).sum())} with quality >= {float(np.median(v)):g} " in line
     # another grid extent (another build's sampled reach): aligned by cell centres
     mm, om = clean_map.manipulation, clean_map.observation
     crop = dataclasses.replace(
@@ -435,3 +444,4 @@ def test_validate_cli_against(clean_map_file, capsys):
     assert code == 0
     assert f"border cells solved by {clean_map_file}" in out
     assert re.search(r"R_o: 0/\d+ border cells = 0\.00 %", out)
+    assert "R_o: no cell found" in out
