@@ -228,9 +228,9 @@ class FNMapResult:
         sampled_cells: every searched cell, same form.
         per_layer: for R_o, ``{r: [sampled, found]}`` with r [m] as a string key.
         seconds: wall time of the search [s].
-        found_quality: with :func:`cross_check_border`, the other build's stored quality
-            of each found cell's witness (the map's ``quality``: its least normalised
-            margin, so how far inside every constraint the cell is), same order.
+        found_quality: with :func:`cross_check_border`, how far inside every constraint
+            each found cell's witness is, from the re-check (:meth:`_Checker.
+            least_margin`: the least margin, each divided by its scale), same order.
     """
 
     name: str
@@ -264,14 +264,15 @@ class FNMapResult:
 
     def describe_quality(self, at: tuple[float, ...] = (0.001, 0.01)) -> str:
         """One line on :attr:`found_quality`: its median and how many found cells have a
-        witness at least ``at`` inside every constraint, in percent of the candidates."""
+        witness at least ``at`` inside every constraint (normalised), and what share of
+        the candidates that is."""
         v = np.asarray(self.found_quality, dtype=float)
         if len(v) == 0:
             return f"{self.name}: no cell found"
-        parts = [f"{int((v >= t).sum())} with quality >= {t:g} "
+        parts = [f"{int((v >= t).sum())} with margin >= {t:g} "
                  f"({100 * float((v >= t).sum()) / max(self.candidates, 1):.2f} %)"
                  for t in at]
-        return (f"{self.name}: other build's witness quality of the {len(v)} found cells: "
+        return (f"{self.name}: least normalised margin of the {len(v)} found witnesses: "
                 f"median {float(np.median(v)):.2g}; " + ", ".join(parts))
 
 
@@ -467,6 +468,22 @@ class _Checker:
         if jl < -self.tol:
             failed.append("joint_limits")
         return True
+
+    def least_margin(self, q: np.ndarray, v: _Verdict, r: float | None = None) -> float:
+        """The least of a verdict's margins at q (nq,), each divided by its scale: the
+        joint limits by half the joint's range, and for EPMC (``r`` None) the band by half
+        its width and the pointing by its tolerance, for NSV the coverage by r [m] and the
+        area ratio by delta (the builder's quality, recomputed; >= 0 iff they hold)."""
+        half = 0.5 * (self.upper - self.lower)
+        ok = half > 0
+        jl = float(np.min((np.minimum(q - self.lower, self.upper - q)[ok] / half[ok]),
+                          initial=np.inf))
+        g = v.margins
+        if r is None:
+            t = self.task
+            return min(jl, g["distance_band"] / (0.5 * (t.eps_max - t.eps_min)),
+                       g["pointing"] / t.pointing_tol_deg if t.pointing_tol_deg > 0 else 1.0)
+        return min(jl, g["coverage"] / r, g["area_ratio"] / self.task.delta)
 
     def check_epmc(self, q: np.ndarray, target_xy: Sequence[float]) -> _Verdict:
         """EPMC at the MPOI (x, y, 0) [m] for a map-order configuration q (nq,)."""
@@ -1081,8 +1098,8 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
           for r in om.r]
 
     def census(name: str, feas: np.ndarray, x: np.ndarray, y: np.ndarray, ofeas: np.ndarray,
-               oq: np.ndarray, oqual: np.ndarray, ox: np.ndarray, oy: np.ndarray,
-               check) -> FNMapResult:
+               oq: np.ndarray, ox: np.ndarray, oy: np.ndarray, check,
+               r: float | None = None) -> FNMapResult:
         out = FNMapResult(name)
         ii, jj = grid_index(x, ox), grid_index(y, oy)
         cells = np.argwhere(_border(feas))
@@ -1094,21 +1111,22 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
         for c in np.nonzero(cand)[0]:
             q = oq[i2[c], j2[c]]
             i, j = int(cells[c, 0]), int(cells[c, 1])
-            if check(q, (x[i], y[j])) and not (coll and bool(ck.collides(q[None])[0])):
+            v = check(q, (x[i], y[j]))
+            if v.ok and not (coll and bool(ck.collides(q[None])[0])):
                 out.found += 1
                 out.found_cells.append((i, j))
-                out.found_quality.append(float(oqual[i2[c], j2[c]]))
+                out.found_quality.append(ck.least_margin(q, v, r))
         return out
 
     rm = census("R_m", mm.feasible.astype(bool), mm.x, mm.y, pm.feasible.astype(bool), pm.q,
-                pm.quality, pm.x, pm.y, lambda q, xy: ck.check_epmc(q, xy).ok)
+                pm.x, pm.y, ck.check_epmc)
     ro = FNMapResult("R_o")
     for k, r in enumerate(om.r):
         if kr[k] < 0:
             raise MapFormatError(f"radius {r:.3f} m of the first map is not in the other")
         lay = census("R_o", om.feasible[k].astype(bool), om.x, om.y,
-                     po.feasible[kr[k]].astype(bool), po.q[kr[k]], po.quality[kr[k]],
-                     po.x, po.y, lambda q, xy, r=float(r): ck.check_nsv(q, xy, r).ok)
+                     po.feasible[kr[k]].astype(bool), po.q[kr[k]], po.x, po.y,
+                     lambda q, xy, r=float(r): ck.check_nsv(q, xy, r), float(r))
         ro.candidates += lay.candidates
         ro.sampled += lay.sampled
         ro.found += lay.found

@@ -399,15 +399,19 @@ def test_cross_check_counts_exactly_the_cells_another_build_solved(clean_map, rn
     rep = V.cross_check_border(holed, clean_map)
     assert sorted(rep.manipulation.found_cells) == sorted(cm)
     assert sorted(rep.observation.found_cells) == sorted(co)
-    # with the other map's quality of each found witness, in the same order
-    assert rep.manipulation.found_quality == [
-        float(clean_map.manipulation.quality[c]) for c in rep.manipulation.found_cells]
-    assert rep.observation.found_quality == [
-        float(clean_map.observation.quality[c]) for c in rep.observation.found_cells]
+    # with the re-checked least normalised margin of each found witness, in the same
+    # order: the builder's quality of the same witness (an independent computation)
+    np.testing.assert_allclose(
+        rep.manipulation.found_quality,
+        [clean_map.manipulation.quality[c] for c in rep.manipulation.found_cells], atol=1e-6)
+    np.testing.assert_allclose(
+        rep.observation.found_quality,
+        [clean_map.observation.quality[c] for c in rep.observation.found_cells], atol=1e-6)
     v = np.array(rep.observation.found_quality)
+    assert (v >= 0).all()
     line = rep.observation.describe_quality((0.0, float(np.median(v))))
-    assert f"{len(v)} found cells" in line and f"{len(v)} with quality >= 0 (" in line
-    assert f"{int((v >= np.median(v)).sum())} with quality >= {float(np.median(v)):g} " in line
+    assert f"{len(v)} found witnesses" in line and f"{len(v)} with margin >= 0 (" in line
+    assert f"{int((v >= np.median(v)).sum())} with margin >= {float(np.median(v)):g} " in line
     # another grid extent (another build's sampled reach): aligned by cell centres
     mm, om = clean_map.manipulation, clean_map.observation
     crop = dataclasses.replace(
