@@ -127,11 +127,19 @@ def _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, f
                       target, dmid, dhalf, oR, op, a, pt, e):
     """Residual e = target - (tip + d a) with d = dmid + dhalf sin(t); returns |e|."""
     _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-    _mv3(R, tax, a)
     d = dmid + dhalf * math.sin(t)
+    # the tool pose (_frame_pose), its axis a = R tax and pt = p + d a, row by row without
+    # temporaries (same arithmetic)
     for r in range(3):
-        pt[r] = p[r] + d * a[r]
+        if fj < 0:
+            j0, j1, j2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
+        else:
+            j0, j1, j2, pr = oR[fj, r, 0], oR[fj, r, 1], oR[fj, r, 2], op[fj, r]
+        r0 = j0 * fR[0, 0] + j1 * fR[1, 0] + j2 * fR[2, 0]
+        r1 = j0 * fR[0, 1] + j1 * fR[1, 1] + j2 * fR[2, 1]
+        r2 = j0 * fR[0, 2] + j1 * fR[1, 2] + j2 * fR[2, 2]
+        a[r] = r0 * tax[0] + r1 * tax[1] + r2 * tax[2]
+        pt[r] = ((j0 * fp[0] + j1 * fp[1] + j2 * fp[2]) + pr) + d * a[r]
         e[r] = target[r] - pt[r]
     return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
@@ -301,19 +309,30 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
 
 
 @nb.njit(cache=True, inline="always")
-def _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T):
-    """FK of q into the joint frames oR, op and the camera pose T (4, 4)."""
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-    T[:3, :3] = R
-    T[:3, 3] = p
+def _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T,
+                 start=0):
+    """FK of q into the joint frames oR, op and the camera pose T (4, 4) (``start``: see
+    :func:`~reachmap.kinematics._fk`)."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op, start)
+    # _frame_pose written straight into T (same arithmetic, no temporaries)
+    for r in range(3):
+        if fj < 0:
+            j0, j1, j2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
+        else:
+            j0, j1, j2, pr = oR[fj, r, 0], oR[fj, r, 1], oR[fj, r, 2], op[fj, r]
+        for c in range(3):
+            T[r, c] = j0 * fR[0, c] + j1 * fR[1, c] + j2 * fR[2, c]
+        T[r, 3] = (j0 * fp[0] + j1 * fp[1] + j2 * fp[2]) + pr
 
 
 @nb.njit(cache=True)
 def _view_objective(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
-                    fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, tau, oR, op, T):
-    """Soft-min of normalised NSV margins and joint-limit margin; also returns raw margins."""
-    _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T)
+                    fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, tau, oR, op, T,
+                    start=0):
+    """Soft-min of normalised NSV margins and joint-limit margin; also returns raw margins
+    (``start``: FK from that joint on, see :func:`~reachmap.kinematics._fk`)."""
+    _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, oR, op, T,
+                 start)
     cov, ratio = _nsv_margins(T, fx, fy, cx, cy, w, h, xc, yc, r)
     g1 = cov / r
     if ratio == np.inf:
@@ -729,9 +748,10 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
                     break
         if it == max_iter:
             break
-        # forward-difference gradient
-        gn = 0.0
-        for k in range(nj):
+        # forward-difference gradient; the joint frames hold the FK of q here (its first
+        # evaluation or the accepted trial), so joints are perturbed from the last one
+        # down and each FK starts at the perturbed joint (the frames below it are q's)
+        for k in range(nj - 1, -1, -1):
             qt[:] = q
             hk = 1e-6
             if qt[k] + hk > upper[k]:
@@ -739,8 +759,10 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             qt[k] += hk
             fk_, _, _, _ = _view_objective(qt, parent, rot, pos, axis, jtype, base_rot,
                                            base_pos, lower, upper, fj, fR, fp, fx, fy, cx,
-                                           cy, w, h, xc, yc, r, delta, tau, oR, op, T)
+                                           cy, w, h, xc, yc, r, delta, tau, oR, op, T, k)
             grad[k] = (fk_ - f) / hk
+        gn = 0.0
+        for k in range(nj):
             gn += grad[k] * grad[k]
         gn = math.sqrt(gn)
         if gn < 1e-12 or not math.isfinite(gn):

@@ -162,32 +162,56 @@ def _mv3(A, v, out):
 
 
 @nb.njit(cache=True)
-def _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op):
-    """Joint frames in B for configuration q; writes oR (nj,3,3) and op (nj,3)."""
+def _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op, start=0):
+    """Joint frames in B for configuration q; writes oR (nj,3,3) and op (nj,3).
+
+    With ``start`` > 0 only the frames from joint ``start`` on are computed: the caller
+    guarantees that oR, op hold the frames before it for the same q[:start] (frames
+    depend only on joints of lower index). Scalar code without temporaries (no
+    allocation, no array views: this runs once per solver evaluation); the arithmetic is
+    that of ``_mm3``/``_mv3``/``_axis_rot``, term by term in the same order, so the
+    results are bitwise those of the matrix form.
+    """
     nj = q.shape[0]
-    Rm = np.empty((3, 3))
-    v = np.empty(3)
-    for i in range(nj):
+    a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
+    for i in range(start, nj):
         k = parent[i]
-        if k < 0:
-            Rp = base_rot
-            pp = base_pos
-        else:
-            Rp = oR[k]
-            pp = op[k]
-        _mm3(Rp, rot[i], Rm)
-        _mv3(Rp, pos[i], v)
-        if jtype[i] == 0:
-            _mm3(Rm, _axis_rot(axis[i], q[i]), oR[i])
-            for r in range(3):
-                op[i, r] = pp[r] + v[r]
-        else:
-            for r in range(3):
-                oR[i, r, 0] = Rm[r, 0]
-                oR[i, r, 1] = Rm[r, 1]
-                oR[i, r, 2] = Rm[r, 2]
-                op[i, r] = pp[r] + v[r] + q[i] * (Rm[r, 0] * axis[i, 0] + Rm[r, 1] * axis[i, 1]
-                                                  + Rm[r, 2] * axis[i, 2])
+        qi = q[i]
+        revolute = jtype[i] == 0
+        if revolute:  # Rodrigues, as _axis_rot
+            x, y, z = axis[i, 0], axis[i, 1], axis[i, 2]
+            c, sn = np.cos(qi), np.sin(qi)
+            v = 1.0 - c
+            a00 = c + x * x * v
+            a01 = x * y * v - z * sn
+            a02 = x * z * v + y * sn
+            a10 = y * x * v + z * sn
+            a11 = c + y * y * v
+            a12 = y * z * v - x * sn
+            a20 = z * x * v - y * sn
+            a21 = z * y * v + x * sn
+            a22 = c + z * z * v
+        for r in range(3):
+            if k < 0:
+                p0, p1, p2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
+            else:
+                p0, p1, p2, pr = oR[k, r, 0], oR[k, r, 1], oR[k, r, 2], op[k, r]
+            # row r of Rm = Rp @ rot[i] and of v = Rp @ pos[i]
+            m0 = p0 * rot[i, 0, 0] + p1 * rot[i, 1, 0] + p2 * rot[i, 2, 0]
+            m1 = p0 * rot[i, 0, 1] + p1 * rot[i, 1, 1] + p2 * rot[i, 2, 1]
+            m2 = p0 * rot[i, 0, 2] + p1 * rot[i, 1, 2] + p2 * rot[i, 2, 2]
+            vr = p0 * pos[i, 0] + p1 * pos[i, 1] + p2 * pos[i, 2]
+            if revolute:
+                oR[i, r, 0] = m0 * a00 + m1 * a10 + m2 * a20
+                oR[i, r, 1] = m0 * a01 + m1 * a11 + m2 * a21
+                oR[i, r, 2] = m0 * a02 + m1 * a12 + m2 * a22
+                op[i, r] = pr + vr
+            else:
+                oR[i, r, 0] = m0
+                oR[i, r, 1] = m1
+                oR[i, r, 2] = m2
+                op[i, r] = pr + vr + qi * (m0 * axis[i, 0] + m1 * axis[i, 1]
+                                           + m2 * axis[i, 2])
 
 
 @nb.njit(cache=True, inline="always")
