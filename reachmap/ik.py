@@ -32,7 +32,7 @@ import numba as nb
 import numpy as np
 
 from .epmc import _epmc_margins
-from .kinematics import _fk, _frame_pose, _mv3, _point_jacobian, chain_args
+from .kinematics import _fk, _frame_pose, _frame_pose_into, _mv3, _point_jacobian, chain_args
 from .nsv import _area_ratio, _nsv_margins, _side_margin
 from .occlusion import _view_blocked, _view_clearance
 from .robot import RobotModel
@@ -911,12 +911,14 @@ def _pose_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lo
     e = np.empty(6)
     y = np.empty(6)
     A = np.empty((6, 6))
+    R = np.empty((3, 3))
+    p = np.empty(3)
     ep = 1e9
     er = 1e9
     it = 0
     for it in range(max_iter):  # noqa: B007 - the count is returned
         _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-        R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+        _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p)
         for r in range(3):
             e[r] = pt[r] - p[r]
         # orientation error: 0.5 * sum_i R[:, i] x Rt[:, i]  (world frame)

@@ -219,17 +219,22 @@ def _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp):
     """Pose (R (3,3), p (3,)) in B of a frame on joint fj (-1: root)."""
     R = np.empty((3, 3))
     p = np.empty(3)
-    if fj < 0:
-        Rj = base_rot
-        pj = base_pos
-    else:
-        Rj = oR[fj]
-        pj = op[fj]
-    _mm3(Rj, fR, R)
-    _mv3(Rj, fp, p)
-    for r in range(3):
-        p[r] += pj[r]
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p)
     return R, p
+
+
+@nb.njit(cache=True, inline="always")
+def _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p):
+    """:func:`_frame_pose` written into R (3, 3) and p (3,) (no allocation; the same
+    arithmetic as R = Rj fR, p = Rj fp + pj)."""
+    for r in range(3):
+        if fj < 0:
+            j0, j1, j2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
+        else:
+            j0, j1, j2, pr = oR[fj, r, 0], oR[fj, r, 1], oR[fj, r, 2], op[fj, r]
+        for c in range(3):
+            R[r, c] = j0 * fR[0, c] + j1 * fR[1, c] + j2 * fR[2, c]
+        p[r] = (j0 * fp[0] + j1 * fp[1] + j2 * fp[2]) + pr
 
 
 @nb.njit(cache=True)
