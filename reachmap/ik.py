@@ -314,15 +314,7 @@ def _camera_pose(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, f
     """FK of q into the joint frames oR, op and the camera pose T (4, 4) (``start``: see
     :func:`~reachmap.kinematics._fk`)."""
     _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op, start)
-    # _frame_pose written straight into T (same arithmetic, no temporaries)
-    for r in range(3):
-        if fj < 0:
-            j0, j1, j2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
-        else:
-            j0, j1, j2, pr = oR[fj, r, 0], oR[fj, r, 1], oR[fj, r, 2], op[fj, r]
-        for c in range(3):
-            T[r, c] = j0 * fR[0, c] + j1 * fR[1, c] + j2 * fR[2, c]
-        T[r, 3] = (j0 * fp[0] + j1 * fp[1] + j2 * fp[2]) + pr
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, T[:3, :3], T[:3, 3])
 
 
 @nb.njit(cache=True)
