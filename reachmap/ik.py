@@ -124,22 +124,15 @@ def _chol_solve(A, b, n):
 
 @nb.njit(cache=True)
 def _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
-                      target, dmid, dhalf, oR, op, a, pt, e):
-    """Residual e = target - (tip + d a) with d = dmid + dhalf sin(t); returns |e|."""
+                      target, dmid, dhalf, oR, op, a, pt, e, R):
+    """Residual e = target - (tip + d a) with d = dmid + dhalf sin(t); returns |e|.
+    R (3, 3) is scratch for the tool rotation."""
     _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, pt)  # pt: the tip, first
+    _mv3(R, tax, a)
     d = dmid + dhalf * math.sin(t)
-    # the tool pose (_frame_pose), its axis a = R tax and pt = p + d a, row by row without
-    # temporaries (same arithmetic)
     for r in range(3):
-        if fj < 0:
-            j0, j1, j2, pr = base_rot[r, 0], base_rot[r, 1], base_rot[r, 2], base_pos[r]
-        else:
-            j0, j1, j2, pr = oR[fj, r, 0], oR[fj, r, 1], oR[fj, r, 2], op[fj, r]
-        r0 = j0 * fR[0, 0] + j1 * fR[1, 0] + j2 * fR[2, 0]
-        r1 = j0 * fR[0, 1] + j1 * fR[1, 1] + j2 * fR[2, 1]
-        r2 = j0 * fR[0, 2] + j1 * fR[1, 2] + j2 * fR[2, 2]
-        a[r] = r0 * tax[0] + r1 * tax[1] + r2 * tax[2]
-        pt[r] = ((j0 * fp[0] + j1 * fp[1] + j2 * fp[2]) + pr) + d * a[r]
+        pt[r] = pt[r] + d * a[r]
         e[r] = target[r] - pt[r]
     return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
@@ -192,9 +185,10 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
     pt2 = np.empty(3)
     e2 = np.empty(3)
     tip = np.empty(3)
+    Rs = np.empty((3, 3))
     mu = lam
     err = _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
-                            tax, target, dmid, dhalf, oR, op, a, pt, e)
+                            tax, target, dmid, dhalf, oR, op, a, pt, e, Rs)
     for _ in range(max_iter):
         if err < tol:
             break
@@ -250,7 +244,7 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
                 t2 = t + step
         _clamp(qt, lower, upper)
         err2 = _pointat_residual(qt, t2, parent, rot, pos, axis, jtype, base_rot, base_pos, fj,
-                                 fR, fp, tax, target, dmid, dhalf, oR, op, a2, pt2, e2)
+                                 fR, fp, tax, target, dmid, dhalf, oR, op, a2, pt2, e2, Rs)
         if err2 < err:
             q[:] = qt
             t = t2
@@ -266,7 +260,7 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
                 break
             # restore the joint frames of the current iterate for the next Jacobian
             _pointat_residual(q, t, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
-                              fp, tax, target, dmid, dhalf, oR, op, a, pt, e)
+                              fp, tax, target, dmid, dhalf, oR, op, a, pt, e, Rs)
     qout[:] = q
     return dmid + dhalf * math.sin(t), err
 

@@ -22,14 +22,12 @@ import time
 
 import numpy as np
 
-from reachmap.build import _distinct
+from reachmap.build import _NEIGHBOURS, _distinct
 from reachmap.ik import solve_view_batch
 from reachmap.mapio import load_map
 from reachmap.maps import grid_index
 from reachmap.robots import robot_from_texts
 from reachmap.validate import cross_check_border
-
-_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
 def neighbour_witnesses(feasible: np.ndarray, q: np.ndarray, quality: np.ndarray,
