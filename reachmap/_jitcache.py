@@ -15,7 +15,7 @@ from pathlib import Path
 
 # every module with numba kernels (``cache=True``), relative to the package
 KERNEL_MODULES = (
-    "kinematics.py", "nsv.py", "epmc.py", "occlusion.py", "ik.py", "build.py",
+    "kinematics.py", "nsv.py", "epmc.py", "occlusion.py", "clearance.py", "ik.py", "build.py",
     "planning/_geometry.py", "planning/_search.py", "planning/energy.py",
     "planning/expectation.py",
 )

@@ -51,7 +51,9 @@ from .ik import (
     IKResult,
     roll_variants,
     solve_pointat_batch,
+    solve_pointat_clear_batch,
     solve_view_batch,
+    solve_view_clear_batch,
     tool_roll_joints,
 )
 from .kinematics import fk_batch
@@ -85,7 +87,7 @@ class BuildConfig:
     closure_iters_o: int = 0  # closure pass: soft-min ascent iterations for R_o
     closure_refine_o: int = 30  # closure pass: max-min refinement steps (R_o)
     closure_refine_seeds_o: int = 6  # ... from the first this many seeds of a border cell
-    closure_occlusion_seeds_o: int = 1  # ... of which this many hidden views are refined with
+    closure_occlusion_seeds_o: int = 6  # ... of which this many hidden views are refined with
     #                                     the body's clearance of the view rays as a margin
     closure_stop_m: float = 0.1  # closure: also stop each R_m solve from a local seed at
     #                              the first iterate of this EPMC quality (0: off)
@@ -103,6 +105,15 @@ class BuildConfig:
     miss_window_o: float = 0.02  # ... those whose least normalised NSV margin is in
     #                              [-this, 0) (nearly valid, not hidden by the body)
     miss_copies_o: int = 8  # ... this many copies of each (standard deviation 0.15 rad)
+    clear_iters_o: int = 30  # R_o closures: a border cell whose every valid view collides is
+    #                          first solved again from its best clear_seeds_o views by this
+    #                          many max-min steps with the arm's clearance from the body
+    #                          (spheres, reachmap.clearance) as one more margin (0: off)
+    clear_seeds_o: int = 4
+    clear_iters_m: int = 0  # R_m closures: the same for a cell whose every EPMC solution
+    #                          collides (max-min steps on the EPMC margins and the arm's
+    #                          clearance; 0: off) ...
+    clear_seeds_m: int = 4  # ... from its best this many colliding solutions
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
     view_iters: int = 10  # ascent iterations for NSV
@@ -113,16 +124,23 @@ class BuildConfig:
     backward_close: bool = True  # ... then close the layer again
     backward_same_layer: int = 0  # ... and from this many distinct witnesses of the layer
     #                               itself (4, with 4 hidden views: +0.05 % cells, +19 s)
-    backward_occlusion_seeds_o: int = 1  # ... refining this many hidden views per cell
+    backward_occlusion_seeds_o: int = 6  # ... refining this many hidden views per cell
     seed_distinct: float = 0.02  # seeds closer than this (max over joints) [rad] are one
     view_refine_iters: int = 30  # max-min refinement steps after a failed NSV ascent
     view_refine_seeds: int = 2  # ... for the first this many seeds of a frontier cell
-    branch_seeds_o: int = 2  # last R_o pass: each border cell is also solved from up to this
+    branch_seeds_o: int = 0  # last R_o pass: each border cell is also solved from up to this
     #                          many witnesses of its layer within branch_window cells that
     #                          differ by > branch_min_rad from all its neighbours' witnesses
     #                          (another IK branch nearby), then the layer grows and closes
     branch_window: int = 5  # [cells]
     branch_min_rad: float = 1.0  # [rad], in some joint
+    turn_offsets: int = 2  # last R_o pass: each border cell is then also solved from its
+    #                        neighbours' witnesses moved to the branch where the arm's joint
+    #                        turn_joint is turned around: by this many offsets learnt from
+    #                        the layers' own branch switches (see _turn_offsets; 0: off) ...
+    turn_seeds: int = 2  # ... applied to this many distinct neighbour witnesses, both ways
+    turn_joint: int = 0  # ... the joint (index in joint_names); the arm's first: its base
+    turn_min_rad: float = 2.0  # ... a branch switch turns it by more than this [rad]
     mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
     #                      cell of each finished layer whose mirror cell is feasible from
     #                      the mirrored witness, then grow and close the layer again
@@ -192,8 +210,15 @@ class _Flood:
                  retry_sigma: float = 0.15, retry_copies: int = 4, distinct: float = 0.0,
                  miss_score: Callable[[np.ndarray, IKResult], np.ndarray] | None = None,
                  miss_points: int = 1, miss_copies: int = 8,
-                 early: Callable[[np.ndarray, np.ndarray], IKResult] | None = None):
+                 early: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
+                 clear: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
+                 clear_seeds: int = 4):
         self.shape = shape
+        # with retries, a cell whose every valid solution collides is first solved from its
+        # best clear_seeds colliding solutions with ``clear`` (a solver that climbs the
+        # arm's clearance from the body as one more margin)
+        self.clear = clear
+        self.clear_seeds = clear_seeds
         # with retries, a cell whose every valid solution collides is first solved again
         # from the same seeds with ``early`` (a solver that stops at the first valid
         # iterate: near a collision-free seed, before the solution climbs into the body)
@@ -278,6 +303,14 @@ class _Flood:
         parts = []  # (cells to retry, their base points (m, b, nq), keep the bases)
         if self.collide is not None:
             stuck &= ~self.layer.feasible[i, j]
+            if stuck.any() and self.clear is not None:
+                idx = np.nonzero(stuck)[0]
+                top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, : self.clear_seeds]
+                base = res.q[idx[:, None], top]
+                base[~np.isfinite(qual_ok[idx[:, None], top])] = np.nan
+                with self.solving_with(self.clear):
+                    new[idx] |= self.attempt(cells[idx], base)
+                stuck &= ~self.layer.feasible[i, j]
             if stuck.any() and self.early is not None:
                 idx = np.nonzero(stuck)[0]
                 with self.solving_with(self.early):
@@ -582,6 +615,71 @@ def _branch_seeds(lay: _Layer, cells: np.ndarray, window: int, min_rad: float, n
     return out
 
 
+def _turn_offsets(layers: list[_Layer], joint: int, min_turn: float, min_rad: float,
+                  n: int) -> np.ndarray:
+    """The ``n`` most frequent offsets (k <= n, nq) [rad] between two IK branches that
+    differ by a turn of ``joint``, learnt from the branch switches of ``layers``.
+
+    A branch switch is a pair of 8-adjacent feasible cells of a layer whose witnesses
+    differ by more than ``min_turn`` in ``joint``. Each difference is oriented (the first
+    other joint that differs by more than ``min_rad`` positive, else the turn) and
+    grouped by which other joints differ by more than ``min_rad`` and in which direction;
+    the offset of a group is the median of its differences (the turn as a magnitude).
+    At the default robot's border the flood holds one branch (the Z1's shoulder at its
+    upper limit) where another build holds the other (base turned half a turn, shoulder
+    at its lower limit): neither is reached from the other's witnesses by the solver.
+    """
+    parts = []
+    for lay in layers:
+        F, Q = lay.feasible, lay.q
+        nx, ny = F.shape
+        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            a = (slice(0, nx - di), slice(max(0, -dj), ny - max(0, dj)))
+            b = (slice(di, nx), slice(max(0, dj), ny + min(0, dj)))
+            ok = F[a] & F[b]
+            d = Q[b][ok] - Q[a][ok]
+            parts.append(d[np.abs(d[:, joint]) > min_turn])
+    nq = layers[0].q.shape[2] if layers else 0
+    D = np.concatenate(parts) if parts else np.zeros((0, nq))
+    if len(D) == 0 or n <= 0:
+        return np.zeros((0, nq))
+    rest = np.delete(D, joint, axis=1)
+    big = np.abs(rest) > min_rad
+    first = np.argmax(big, axis=1)
+    sign = np.where(big.any(axis=1), np.sign(rest[np.arange(len(D)), first]),
+                    np.sign(D[:, joint]))
+    rest *= sign[:, None]
+    D[:, joint] = np.abs(D[:, joint])
+    key = ((np.sign(rest) * big).astype(np.int64) + 1) @ (3 ** np.arange(rest.shape[1]))
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    offs = []
+    for g in np.argsort(-cnt, kind="stable")[:n]:
+        sel = inv == g
+        offs.append(np.insert(np.median(rest[sel], axis=0), joint,
+                              np.median(D[sel, joint])))
+    return np.array(offs)
+
+
+def _turn_seeds(base: np.ndarray, offsets: np.ndarray, joint: int, lower: np.ndarray,
+                upper: np.ndarray) -> np.ndarray:
+    """Seeds (m, b * 2k, nq) from witnesses ``base`` (m, b, nq) moved by each of the
+    ``offsets`` (k, nq) forwards and backwards: the turn of ``joint`` goes the way that
+    stays within its limits (else the one that leaves them less), then everything is
+    clipped to the limits. NaN rows stay NaN."""
+    out = []
+    for o in offsets:
+        for s in (1.0, -1.0):
+            P = base + s * o
+            v = base[..., joint]
+            up, dn = v + o[joint], v - o[joint]
+            P[..., joint] = np.where(up <= upper[joint], up, np.where(
+                dn >= lower[joint], dn, np.where(up - upper[joint] < lower[joint] - dn,
+                                                 up, dn)))
+            out.append(P)
+    P = np.clip(np.stack(out, axis=2), lower, upper)
+    return P.reshape(base.shape[0], -1, base.shape[2])
+
+
 def _mirror_fill(fl: _Flood, signs: np.ndarray, jm: np.ndarray, retries: int,
                  close: Callable[[], None],
                  solve: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
@@ -787,10 +885,17 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     lay_m = _load_stage(ckpt, "manipulation", shape, nq) if ckpt else None
     if lay_m is None:
         t0 = time.perf_counter()
+        clear_m = None
+        if cfg.clear_iters_m > 0:
+            def clear_m(c: np.ndarray, sd: np.ndarray) -> IKResult:
+                tg = np.stack([x[c[:, 0]], y[c[:, 1]], np.zeros(len(c))], 1)
+                return solve_pointat_clear_batch(robot, tg, sd, iters=cfg.clear_iters_m)
+
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
                     _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
                     (lo, hi), cfg.closure_perturb_m, cfg.closure_sigma_m,
-                    cfg.collision_retries, distinct=cfg.seed_distinct)
+                    cfg.collision_retries, distinct=cfg.seed_distinct, clear=clear_m,
+                    clear_seeds=cfg.clear_seeds_m)
         cells, okc = _cells_of(P, x, y)
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
@@ -852,10 +957,17 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
     def retry_options(r: float, iters: int) -> dict:
         """The R_o :class:`_Flood` options of the forward layers and the backward pass:
-        distinct seeds, near-miss retries and, with ``collision_early_o``, the re-solve of
-        colliding cells stopping at the first valid view (``iters``: the ascent of the
-        closure solver it stands beside)."""
-        return dict(distinct=cfg.seed_distinct,
+        distinct seeds, the clearance re-solve of colliding cells, near-miss retries and,
+        with ``collision_early_o``, the re-solve of colliding cells stopping at the first
+        valid view (``iters``: the ascent of the closure solver it stands beside)."""
+        clear = None
+        if cfg.clear_iters_o > 0:
+            def clear(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
+                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+                return solve_view_clear_batch(robot, d, seeds, iters=cfg.clear_iters_o,
+                                              n_ring=cfg.occlusion_ring)
+
+        return dict(distinct=cfg.seed_distinct, clear=clear, clear_seeds=cfg.clear_seeds_o,
                     miss_score=view_miss(r) if cfg.miss_points_o > 0 else None,
                     miss_points=cfg.miss_points_o, miss_copies=cfg.miss_copies_o,
                     early=view_solver(r, iters, cfg.closure_refine_o,
@@ -974,7 +1086,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
     # ----- last R_o passes: seeds from another IK branch nearby, then the mirror pass (a
     # cell whose mirror cell is feasible, from its mirrored witness)
-    for k in range(len(radii)) if jm is not None or cfg.branch_seeds_o > 0 else ():
+    turns = _turn_offsets(layers_o, cfg.turn_joint, cfg.turn_min_rad, cfg.branch_min_rad,
+                          cfg.turn_offsets) if cfg.turn_offsets > 0 else np.zeros((0, nq))
+    for k in range(len(radii)) if jm is not None or cfg.branch_seeds_o > 0 or len(
+            turns) else ():
         name = f"observation_last_{k:02d}"
         lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
         if lay is None:
@@ -984,6 +1099,14 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 cells = fl.border()
                 seeds = _branch_seeds(fl.layer, cells, cfg.branch_window, cfg.branch_min_rad,
                                       cfg.branch_seeds_o)
+                has = np.isfinite(seeds[:, :, 0]).any(axis=1)
+                if fl.attempt(cells[has], seeds[has], cfg.collision_retries).any():
+                    fl.run()
+                    close_again(fl)
+            if len(turns) and cfg.turn_seeds > 0:
+                cells = fl.border()
+                base = fl.neighbour_seeds(cells)[:, : cfg.turn_seeds]
+                seeds = _turn_seeds(base, turns, cfg.turn_joint, lo, hi)
                 has = np.isfinite(seeds[:, :, 0]).any(axis=1)
                 if fl.attempt(cells[has], seeds[has], cfg.collision_retries).any():
                     fl.run()

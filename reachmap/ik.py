@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from .clearance import _arm_clearance
 from .epmc import _epmc_margins
 from .kinematics import _fk, _frame_pose, _frame_pose_into, _mv3, _point_jacobian, chain_args
 from .nsv import _area_ratio, _nsv_margins, _side_margin
@@ -299,6 +300,162 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
                                     _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
 
 
+@nb.njit(cache=True)
+def _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
+                 target, dmin, dmax, tol_rad, oR, op, R, p, a, v):
+    """The three EPMC margins of q, written to v (3,): (dist - dmin) / half band,
+    (dmax - dist) / half band, 1 - angle / tol; returns their minimum (>= 0 iff EPMC
+    holds). Leaves the FK of q in oR, op."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p)
+    _mv3(R, tax, a)
+    dist, ang = _epmc_margins(p, a, target)
+    half = 0.5 * (dmax - dmin)
+    v[0] = (dist - dmin) / half
+    v[1] = (dmax - dist) / half
+    v[2] = 1.0 - ang / tol_rad
+    return min(v[0], v[1], v[2])
+
+
+@nb.njit(cache=True)
+def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj,
+                    fR, fp, tax, target, dmin, dmax, tol_rad, iters, good, sj, sc, sr, smask,
+                    group, gcen, grad_, cbox_T, cbox_half):
+    """Maximise min(three EPMC margins, arm clearance / half band) from q by the proximal
+    max-min steps of :func:`_view_refine` (forward-difference gradients of the EPMC
+    margins, the exact gradient of the clearance of the least sphere-box pair, see
+    :func:`~reachmap.clearance._arm_clearance`). Joints are clamped to their limits, not
+    kept off them (EPMC's border needs joints at a limit). Leaves the best point in q;
+    returns its value: >= 0 iff EPMC holds and the spheres clear the boxes."""
+    nj = q.shape[0]
+    oR = np.empty((nj, 3, 3))
+    op = np.empty((nj, 3))
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    a = np.empty(3)
+    scale = 0.5 * (dmax - dmin)
+    v = np.empty(4)
+    vt = np.empty(4)
+    G = np.empty((4, nj))
+    vs = np.empty(4)
+    Gs = np.empty((4, nj))
+    ga = np.zeros(nj)
+    gat = np.zeros(nj)
+    d = np.empty(nj)
+    qt = np.empty(nj)
+    _clamp(q, lower, upper)
+    hq = _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
+                      target, dmin, dmax, tol_rad, oR, op, R, p, a, v)
+    v[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen, grad_,
+                          cbox_T, cbox_half, scale, ga) / scale
+    hq = min(hq, v[3])
+    mu = -1.0
+    for _it in range(iters):
+        if hq >= good:
+            break
+        for k in range(nj):
+            qt[:] = q
+            hk = 1e-7
+            if qt[k] + hk > upper[k]:
+                hk = -hk
+            qt[k] += hk
+            _epmc_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
+                         tax, target, dmin, dmax, tol_rad, oR, op, R, p, a, vt)
+            for i in range(3):
+                G[i, k] = (vt[i] - v[i]) / hk
+            G[3, k] = ga[k] / scale
+        if mu < 0.0:
+            i0 = 0
+            for i in range(4):
+                if v[i] < v[i0]:
+                    i0 = i
+            gn = 0.0
+            for k in range(nj):
+                gn += G[i0, k] * G[i0, k]
+            mu = 0.05 / max(math.sqrt(gn), 1e-6)
+        accepted = False
+        for _ls in range(10):
+            gmax = 0.0
+            for i in range(4):
+                gn = 0.0
+                for k in range(nj):
+                    gn += G[i, k] * G[i, k]
+                gmax = max(gmax, gn)
+            omega = 4.0 * mu * gmax
+            m = 0
+            for i in range(4):
+                if v[i] <= hq + omega:
+                    vs[m] = v[i]
+                    Gs[m, :] = G[i, :]
+                    m += 1
+            if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+                break
+            drop = False
+            for k in range(nj):
+                if (q[k] <= lower[k] and d[k] < 0.0) or (q[k] >= upper[k] and d[k] > 0.0):
+                    for i in range(m):
+                        Gs[i, k] = 0.0
+                    drop = True
+            if drop and _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+                break
+            for k in range(nj):
+                qt[k] = q[k] + d[k]
+            _clamp(qt, lower, upper)
+            ht = _epmc_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                              fp, tax, target, dmin, dmax, tol_rad, oR, op, R, p, a, vt)
+            vt[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen,
+                                   grad_, cbox_T, cbox_half, scale, gat) / scale
+            ht = min(ht, vt[3])
+            if ht > hq:
+                q[:] = qt
+                v[:] = vt
+                hq = ht
+                ga[:] = gat
+                mu = min(mu * 2.0, 1e3)
+                accepted = True
+                break
+            mu *= 0.25
+        if not accepted:
+            break
+    return hq
+
+
+@nb.njit(cache=True, parallel=True)
+def _pointat_clear_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, base_pos,
+                         lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, iters, sj,
+                         sc, sr, smask, group, gcen, grad_, cbox_T, cbox_half, qout, ok,
+                         quality, aux):
+    n, s, nj = seeds.shape
+    for i in nb.prange(n):
+        av = np.empty(3)
+        oR = np.empty((nj, 3, 3))
+        op = np.empty((nj, 3))
+        for j in range(s):
+            ok[i, j] = False
+            quality[i, j] = -np.inf
+            if np.isnan(seeds[i, j, 0]):
+                qout[i, j, :] = np.nan
+                aux[i, j, 0] = np.nan
+                aux[i, j, 1] = np.nan
+                continue
+            q = seeds[i, j].copy()
+            _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                            upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
+                            iters, _REFINE_GOOD, sj, sc, sr, smask, group, gcen, grad_,
+                            cbox_T, cbox_half)
+            qout[i, j, :] = q
+            _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+            R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
+            _mv3(R, tax, av)
+            dist, ang = _epmc_margins(p, av, targets[i])
+            aux[i, j, 0] = dist
+            aux[i, j, 1] = ang
+            if eps_min <= dist <= eps_max and ang <= tol_rad:
+                ok[i, j] = True
+                quality[i, j] = min(_jl_margin(q, lower, upper),
+                                    _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
+
+
 # ------------------------------------------------------------------------------ view
 
 
@@ -419,13 +576,20 @@ def _pieces_jacobian(oR, op, axis, jtype, parent, fj, T, fx, fy, cx, cy, w, h, x
         k = parent[k]
 
 
+# the non-empty subsets of 8 constraints as bit masks, fewest members first
+_ACTIVE_SETS = np.array(sorted(range(1, 256), key=lambda x: (bin(x).count("1"), x)),
+                        dtype=np.int64)
+
+
 @nb.njit(cache=True)
 def _minmax_step(v, G, mu, d):
     """Proximal max-min step: d = argmax_d min_i (v_i + G_i d) - |d|^2 / (2 mu).
 
     Solved through its dual, min over the simplex of lam.v + mu/2 |G^T lam|^2, by
-    enumerating the active sets (m = len(v) <= 6 constraints); d = mu G^T lam.
-    v (m,), G (m, n), d (n,) written. Returns the predicted minimum, or -inf on failure.
+    enumerating the active sets (m = len(v) <= 8 constraints), smallest first, up to the
+    first that satisfies the KKT conditions (the dual is convex: that one is optimal);
+    d = mu G^T lam. v (m,), G (m, n), d (n,) written. Returns the predicted minimum, or
+    -inf on failure.
     """
     m, n = G.shape
     M = np.empty((m, m))
@@ -443,7 +607,10 @@ def _minmax_step(v, G, mu, d):
     best_lam = np.zeros(m)
     best_obj = np.inf
     best_nu = -np.inf
-    for mask in range(1, 1 << m):
+    for t in range(_ACTIVE_SETS.shape[0]):
+        mask = _ACTIVE_SETS[t]
+        if mask >= 1 << m:
+            continue
         k = 0
         for i in range(m):
             if (mask >> i) & 1:
@@ -503,10 +670,10 @@ def _minmax_step(v, G, mu, d):
                 viol = True
         if viol:
             continue
-        if obj < best_obj:
-            best_obj = obj
-            best_lam[:] = lam
-            best_nu = nu
+        best_obj = obj
+        best_lam[:] = lam
+        best_nu = nu
+        break
     if best_obj == np.inf:
         return -np.inf
     for k in range(n):
@@ -520,6 +687,14 @@ def _minmax_step(v, G, mu, d):
 # Quality at which a refinement that started infeasible stops: a margin beyond rounding
 # (0.5 % of r, 0.5 % of delta), without pulling the view far from where it became valid.
 _REFINE_GOOD = 0.005
+# no spheres: _view_refine's arm-clearance arguments when that margin is off
+_NO_SJ = np.zeros(0, dtype=np.int64)
+_NO_SC = np.zeros((0, 3))
+_NO_SR = np.zeros(0)
+_NO_MASK = np.zeros((0, 0), dtype=np.bool_)
+_NO_GROUP = np.zeros(1, dtype=np.int64)
+_NO_BOX_T = np.zeros((0, 4, 4))
+_NO_BOX_HALF = np.zeros((0, 3))
 
 
 @nb.njit(cache=True)
@@ -548,7 +723,8 @@ def _jl_piece(q, lower, upper, g):
 @nb.njit(cache=True)
 def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR,
                  fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, iters, good, oR, op, T, box_T,
-                 box_half, occ_ring):
+                 box_half, occ_ring, sj, sc, sr, smask, group, gcen, grad_, cbox_T,
+                 cbox_half):
     """Maximise the witness quality min(five NSV margins, joint-limit margin) from q.
 
     Proximal max-min (bundle-like) steps on forward-difference gradients of the five
@@ -562,17 +738,29 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
     sampled view rays (:func:`~reachmap.occlusion._view_clearance` with that many boundary
     samples) / r, differentiated through the camera centre; the caller still runs the
     exact occlusion test on the result.
+
+    With spheres (``sj`` ... ``grad_``, :func:`~reachmap.clearance._arm_clearance`) one
+    more margin joins: the arm's clearance from the body's boxes ``cbox_T``, ``cbox_half``
+    (capped at r) / r, with its exact gradient at the least sphere-box pair; coal still
+    judges the result.
     """
     nj = q.shape[0]
+    io = 6  # index of the occlusion margin (with occ_ring > 0)
     npc = 7 if occ_ring > 0 else 6
+    arm = sj.shape[0] > 0
+    ia = npc  # index of the arm clearance margin (with spheres)
+    if arm:
+        npc += 1
     Jp = np.empty((3, nj))
     gc = np.zeros(3)  # d clearance / d camera centre at q
     gct = np.zeros(3)  # ... at the trial point
-    v = np.empty(7)
-    vt = np.empty(7)
-    G = np.empty((7, nj))
-    vs = np.empty(7)
-    Gs = np.empty((7, nj))
+    ga = np.zeros(nj)  # d arm clearance / d q at q
+    gat = np.zeros(nj)  # ... at the trial point
+    v = np.empty(8)
+    vt = np.empty(8)
+    G = np.empty((8, nj))
+    vs = np.empty(8)
+    Gs = np.empty((8, nj))
     gj = np.empty(nj)
     gt = np.empty(nj)
     d = np.empty(nj)
@@ -583,9 +771,13 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
     v[5] = _jl_piece(q, lower, upper, gj)
     hq = min(hq, v[5])
     if occ_ring > 0:
-        v[6] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half, occ_ring, r,
-                               gc) / r
-        hq = min(hq, v[6])
+        v[io] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half, occ_ring, r,
+                                gc) / r
+        hq = min(hq, v[io])
+    if arm:
+        v[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen,
+                               grad_, cbox_T, cbox_half, r, ga) / r
+        hq = min(hq, v[ia])
     mu = -1.0
     h_ref = hq  # quality 10 steps ago
     for it in range(iters):
@@ -604,7 +796,10 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
             G[5, k] = gj[k]
         if occ_ring > 0:  # d clearance / d q = (d clearance / d camera centre) Jp / r
             for k in range(nj):
-                G[6, k] = (gc[0] * Jp[0, k] + gc[1] * Jp[1, k] + gc[2] * Jp[2, k]) / r
+                G[io, k] = (gc[0] * Jp[0, k] + gc[1] * Jp[1, k] + gc[2] * Jp[2, k]) / r
+        if arm:
+            for k in range(nj):
+                G[ia, k] = ga[k] / r
         if mu < 0.0:
             i0 = 0
             for i in range(npc):
@@ -649,15 +844,20 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
             vt[5] = _jl_piece(qt, lower, upper, gt)
             ht = min(ht, vt[5])
             if occ_ring > 0:
-                vt[6] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half,
-                                        occ_ring, r, gct) / r
-                ht = min(ht, vt[6])
+                vt[io] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half,
+                                         occ_ring, r, gct) / r
+                ht = min(ht, vt[io])
+            if arm:
+                vt[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask,
+                                        group, gcen, grad_, cbox_T, cbox_half, r, gat) / r
+                ht = min(ht, vt[ia])
             if ht > hq:
                 q[:] = qt
                 v[:] = vt
                 hq = ht
                 _jl_piece(q, lower, upper, gj)
                 gc[:] = gct
+                ga[:] = gat
                 mu = min(mu * 2.0, 1e3)
                 accepted = True
                 break
@@ -791,7 +991,9 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
         qr = q.copy()
         if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
                         fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, refine_iters,
-                        min(good, _REFINE_GOOD), oR, op, T, box_T, box_half, 0) >= 0.0:
+                        min(good, _REFINE_GOOD), oR, op, T, box_T, box_half, 0, _NO_SJ,
+                        _NO_SC, _NO_SR, _NO_MASK, _NO_GROUP, _NO_SC, _NO_SR, _NO_BOX_T,
+                        _NO_BOX_HALF) >= 0.0:
             cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
                                              base_pos, lower, upper, fj, fR, fp, fx, fy, cx,
                                              cy, w, h, xc, yc, r, delta, oR, op, T)
@@ -820,7 +1022,8 @@ def _view_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, uppe
             if _view_refine(qr, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                             upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta,
                             refine_iters, min(good, _REFINE_GOOD), oR, op, T, box_T,
-                            box_half, ring) < 0.0:
+                            box_half, ring, _NO_SJ, _NO_SC, _NO_SR, _NO_MASK, _NO_GROUP,
+                            _NO_SC, _NO_SR, _NO_BOX_T, _NO_BOX_HALF) < 0.0:
                 break
             cov, ratio, qual = _view_quality(qr, parent, rot, pos, axis, jtype, base_rot,
                                              base_pos, lower, upper, fj, fR, fp, fx, fy,
@@ -879,6 +1082,50 @@ def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos,
                         aux[i, jj, 0] = np.nan
                         aux[i, jj, 1] = np.nan
                     break
+
+
+@nb.njit(cache=True, parallel=True)
+def _clear_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
+                 fj, fR, fp, fx, fy, cx, cy, w, h, delta, box_T, box_half, n_ring, iters,
+                 occ_ring, sj, sc, sr, smask, group, gcen, grad_, cbox_T, cbox_half, qout, ok,
+                 quality, aux):
+    n, s, nj = seeds.shape
+    for i in nb.prange(n):
+        oR = np.empty((nj, 3, 3))
+        op = np.empty((nj, 3))
+        T = np.eye(4)
+        xc, yc, r = discs[i, 0], discs[i, 1], discs[i, 2]
+        for j in range(s):
+            ok[i, j] = False
+            quality[i, j] = -np.inf
+            if np.isnan(seeds[i, j, 0]):
+                qout[i, j, :] = np.nan
+                aux[i, j, 0] = np.nan
+                aux[i, j, 1] = np.nan
+                continue
+            q = seeds[i, j].copy()
+            # the coarse ring first; a view it passes that the full test finds hidden is
+            # refined again on all n_ring samples (the edge lies between coarse samples)
+            ring = occ_ring
+            while True:
+                _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                             upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, iters,
+                             _REFINE_GOOD, oR, op, T, box_T, box_half, ring, sj, sc, sr,
+                             smask, group, gcen, grad_, cbox_T, cbox_half)
+                cov, ratio, qual = _view_quality(q, parent, rot, pos, axis, jtype, base_rot,
+                                                 base_pos, lower, upper, fj, fR, fp, fx, fy,
+                                                 cx, cy, w, h, xc, yc, r, delta, oR, op, T)
+                if qual > -np.inf and not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T,
+                                                        box_half, n_ring):
+                    ok[i, j] = True
+                    quality[i, j] = qual
+                    break
+                if qual == -np.inf or ring == 0 or ring >= n_ring:
+                    break
+                ring = n_ring
+            qout[i, j, :] = q
+            aux[i, j, 0] = cov
+            aux[i, j, 1] = ratio
 
 
 # ------------------------------------------------------------------------- full pose
@@ -1019,6 +1266,34 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
     return IKResult(q, ok, qual, aux)
 
 
+def solve_pointat_clear_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarray, *,
+                              iters: int = 40) -> IKResult:
+    """EPMC solutions kept clear of the body, from solutions that collide.
+
+    Each seed is refined by max-min steps on the three EPMC margins and the arm's
+    clearance from the boxes fixed to the body (:mod:`reachmap.clearance`), the latter
+    divided by half the distance band. ``ok``, ``quality`` and ``aux`` (distance [m],
+    angle [rad]) as in :func:`solve_pointat_batch`; collisions are not checked here.
+
+    Args:
+        targets: MPOIs in B [m], shape (n, 3).
+        seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
+        iters: refinement steps.
+    """
+    t = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 3))
+    s = _seeds(robot, seeds, t.shape[0])
+    task = robot.config.task
+    q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
+    ch = robot.chain
+    sp = robot.spheres()
+    _pointat_clear_batch(s, t, *chain_args(ch), ch.lower, ch.upper, robot.tool.joint,
+                         robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min,
+                         task.eps_max, math.radians(task.pointing_tol_deg), iters, sp.joint,
+                         sp.centre, sp.radius, sp.mask, sp.group, sp.group_centre,
+                         sp.group_radius, sp.box_T, sp.box_half, q, ok, qual, aux)
+    return IKResult(q, ok, qual, aux)
+
+
 def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
                      max_iter: int = 40, good: float = 0.25, n_ring: int = 128,
                      refine_iters: int = 0, refine_seeds: int = 1 << 30,
@@ -1046,6 +1321,39 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
                 float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
                 np.ascontiguousarray(bb.half), n_ring, max_iter, good, refine_iters,
                 refine_seeds, occ_seeds, q, ok, qual, aux)
+    return IKResult(q, ok, qual, aux)
+
+
+def solve_view_clear_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
+                           iters: int = 30, n_ring: int = 128, occ_ring: int = 16) -> IKResult:
+    """NSV views kept clear of the body, from views that collide (or nearly hold NSV).
+
+    Each seed is refined by the max-min steps of the NSV solver's refinement with two more
+    margins: the arm's clearance from the boxes fixed to the body
+    (:mod:`reachmap.clearance`: spheres covering the arm's boxes and cylinders) and the
+    body's clearance of the view rays (``occ_ring`` boundary samples, then all ``n_ring``
+    for a view that the full occlusion test finds hidden; 0: off). A result is ``ok`` when
+    NSV holds and the occlusion test with ``n_ring`` samples passes; collisions
+    are not checked here (the spheres only steer; check with ``robot.collides``).
+
+    Args:
+        discs: TROI discs (x, y, r) in B [m], shape (n, 3).
+        seeds: start configurations [rad], shape (n, s, nq) or (n, nq).
+        iters: refinement steps.
+    """
+    d = np.ascontiguousarray(np.asarray(discs, dtype=np.float64).reshape(-1, 3))
+    s = _seeds(robot, seeds, d.shape[0])
+    cam = robot.config.camera
+    q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
+    ch = robot.chain
+    bb = robot.body_boxes
+    sp = robot.spheres()
+    _clear_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
+                 robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
+                 float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
+                 np.ascontiguousarray(bb.half), n_ring, iters, occ_ring, sp.joint, sp.centre,
+                 sp.radius, sp.mask, sp.group, sp.group_centre, sp.group_radius, sp.box_T,
+                 sp.box_half, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 

@@ -21,6 +21,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .clearance import ArmSpheres, arm_spheres
 from .config import RobotConfig
 from .errors import FrameNotFound, RobotModelError
 from .kinematics import Chain, Frame, extract_chain, extract_frame
@@ -60,6 +61,7 @@ class RobotModel:
     body_boxes: BodyBoxes
     excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
     _coll: tuple | None = field(default=None, repr=False, compare=False)
+    _spheres: ArmSpheres | None = field(default=None, repr=False, compare=False)
     _pool: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -90,6 +92,13 @@ class RobotModel:
         """Whether configurations are within joint limits, (n,) bool for q (n, nq)."""
         q = np.atleast_2d(q)
         return np.all((q >= self.chain.lower - tol) & (q <= self.chain.upper + tol), axis=1)
+
+    def spheres(self) -> ArmSpheres:
+        """Spheres on the arm and the body's boxes, for the solver's clearance margin
+        (:func:`reachmap.clearance.arm_spheres`; computed once)."""
+        if self._spheres is None:
+            self._spheres = arm_spheres(self.model, self.geom, self.config.body_height)
+        return self._spheres
 
     def collides(self, Q: np.ndarray) -> np.ndarray:
         """Whether each configuration is in collision (coal, through Pinocchio).

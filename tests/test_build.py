@@ -308,3 +308,78 @@ def test_branch_seeds_pick_another_branch_nearby():
     assert np.isnan(s).all()
     s = _branch_seeds(lay, cells, window=5, min_rad=3.5, n=1)  # nothing that different
     assert np.isnan(s).all()
+
+
+def test_turn_offsets_learn_the_branch_switches_of_a_layer(rng):
+    """Two branches of a layer, the second with the base turned half a turn and the next
+    two joints moved (as the Z1's shoulder does at the border), meet along a line; a third
+    switch, rarer, mostly turns the base. The learnt offsets are the two switches, most
+    frequent first, oriented (the first other joint that differs positive, else the
+    turn; the turn as a magnitude), as medians of the noisy differences; no switch, no offset."""
+    from reachmap.build import _Layer, _turn_offsets
+
+    nq, shape = 4, (20, 20)
+    lay = _Layer(np.ones(shape, bool), np.zeros(shape + (nq,)), np.zeros(shape))
+    a = np.array([-2.0, 2.9, -2.2, 0.3])
+    b = a + np.array([3.1, -2.9, -0.6, 0.0])
+    c = b + np.array([-2.5, 0.0, 0.2, 0.0])
+    lay.q[:, :10] = a
+    lay.q[:, 10:] = b  # switch along a column: 20 * 3 adjacent pairs
+    lay.q[:3, 14:] = c  # a corner of the third branch: fewer pairs
+    lay.q += rng.normal(0.0, 0.01, lay.q.shape)
+    offs = _turn_offsets([lay], joint=0, min_turn=2.0, min_rad=1.0, n=3)
+    assert offs.shape[1] == nq and len(offs) >= 2
+    np.testing.assert_allclose(offs[0], [3.1, 2.9, 0.6, 0.0], atol=0.03)  # b - a, oriented
+    np.testing.assert_allclose(offs[1], [2.5, 0.0, -0.2, 0.0], atol=0.03)  # b - c
+    # nothing turned by more than the threshold: no offsets
+    assert len(_turn_offsets([lay], joint=0, min_turn=6.0, min_rad=1.0, n=3)) == 0
+    assert len(_turn_offsets([lay], joint=0, min_turn=2.0, min_rad=1.0, n=0)) == 0
+
+
+def test_turn_seeds_turn_the_way_that_stays_within_the_limits():
+    from reachmap.build import _turn_seeds
+
+    lo, hi = np.array([-2.6, 0.0, -2.9]), np.array([2.6, 3.0, 0.0])
+    off = np.array([[3.1, -2.9, -0.6]])
+    base = np.array([[[-2.0, 2.9, -2.2], [2.0, 0.1, -0.1], [0.1, 1.0, -1.0],
+                      [np.nan, np.nan, np.nan]]])
+    s = _turn_seeds(base, off, 0, lo, hi)
+    assert s.shape == (1, 8, 3)  # 4 witnesses x 1 offset x 2 directions
+    s = s.reshape(4, 2, 3)
+    np.testing.assert_allclose(s[0, 0], [1.1, 0.0, -2.8])  # turned up, joint 1 clipped at 0
+    np.testing.assert_allclose(s[0, 1], [1.1, 3.0, -1.6])  # the other way: clipped at 3
+    np.testing.assert_allclose(s[1, 0, 0], 2.0 - 3.1)  # from 2.0 only down stays within
+    np.testing.assert_allclose(s[1, 1], [2.0 - 3.1, 3.0, 0.0])
+    # neither turn of 0.1 stays within +-2.6: the one that leaves them less, clipped
+    np.testing.assert_allclose(s[2, :, 0], [-2.6, -2.6])
+    assert np.isnan(s[3]).all()
+    assert np.all((s[:3] >= lo - 1e-12) & (s[:3] <= hi + 1e-12))
+
+
+def test_turn_pass_only_adds_valid_cells(small_map, spot, spot_source):
+    """The last pass's seeds on the turned branch (learnt offsets) keep every cell and
+    add some on the small map (both builds without the mirror pass, which would fill
+    the same gaps); the witnesses it adds hold NSV at their cell centres."""
+    b = small_map.config["build"]
+    assert b["turn_offsets"] > 0
+
+    def build(turns):
+        cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30,
+                                          r_step=0.10),
+                          n_samples=b["n_samples"], seed=b["seed"], turn_offsets=turns,
+                          mirror=False)
+        return build_maps(spot, spot_source.urdf_text, spot_source.toml_text,
+                          spot_source.sha256, cfg).observation
+
+    before, after = build(0), build(b["turn_offsets"])
+    f, g = before.feasible.astype(bool), after.feasible.astype(bool)
+    assert np.all(g >= f)
+    added = np.argwhere(g & ~f)
+    assert len(added) > 0
+    cam, delta = spot.config.camera, spot.config.task.delta
+    for k, i, j in added:
+        T = fk_batch(spot.chain, spot.camera, after.q[k, i, j][None])[0]
+        c, r = np.array([after.x[i], after.y[j]]), float(after.r[k])
+        assert nsv.coverage_margin(T, cam, c, r) >= 0.0
+        assert nsv.area_ratio(T, cam, c, r) >= delta
+    assert not spot.collides(after.q[tuple(added.T)]).any()

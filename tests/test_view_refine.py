@@ -17,7 +17,7 @@ def _objective(v, G, mu, d):
     return float(np.min(v + G @ d) - d @ d / (2 * mu))
 
 
-@pytest.mark.parametrize("m", [1, 2, 3, 5, 6])
+@pytest.mark.parametrize("m", [1, 2, 3, 5, 6, 7, 8])
 def test_minmax_step_is_the_qp_optimum(m, rng):
     """d = argmax_d min_i (v_i + G_i d) - |d|^2 / (2 mu). The objective is concave, so d is
     the optimum iff no nearby point is better (random probes), and no general solver
