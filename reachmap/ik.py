@@ -301,6 +301,59 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
 
 
 @nb.njit(cache=True)
+def _maxmin_mu0(v, G, npc):
+    """First trust parameter of a max-min refinement: a step of 0.05 along the gradient
+    G (npc, nj) of the least of the margins v (npc,)."""
+    i0 = 0
+    for i in range(npc):
+        if v[i] < v[i0]:
+            i0 = i
+    gn = 0.0
+    for k in range(G.shape[1]):
+        gn += G[i0, k] * G[i0, k]
+    return 0.05 / max(math.sqrt(gn), 1e-6)
+
+
+@nb.njit(cache=True)
+def _maxmin_propose(v, G, npc, hq, mu, q, lower, upper, vs, Gs, d, qt):
+    """The trial point qt (nj,) of one proximal max-min step from q with trust mu.
+
+    Only the margins v[:npc] (gradients G[:npc]) that a step of this size can make the
+    least enter the step's QP (the caller judges the step on all of them); joints at a
+    limit drop out of a step that would push them out; qt is clamped to the limits.
+    vs, Gs, d: scratch of the QP. Returns False when the QP fails.
+    """
+    nj = q.shape[0]
+    gmax = 0.0
+    for i in range(npc):
+        gn = 0.0
+        for k in range(nj):
+            gn += G[i, k] * G[i, k]
+        gmax = max(gmax, gn)
+    omega = 4.0 * mu * gmax
+    m = 0
+    for i in range(npc):
+        if v[i] <= hq + omega:
+            vs[m] = v[i]
+            Gs[m, :] = G[i, :]
+            m += 1
+    if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+        return False
+    drop = False
+    for k in range(nj):
+        if (q[k] <= lower[k] and d[k] < 0.0) or (q[k] >= upper[k] and d[k] > 0.0):
+            for i in range(m):
+                Gs[i, k] = 0.0
+            drop = True
+    if drop and _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+        return False
+    for k in range(nj):
+        qt[k] = q[k] + d[k]
+    _clamp(qt, lower, upper)
+    return True
+
+
+@nb.njit(cache=True)
 def _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
                  target, dmin, dmax, tol_rad, oR, op, R, p, a, v):
     """The three EPMC margins of q, written to v (3,): (dist - dmin) / half band,
@@ -365,42 +418,11 @@ def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                 G[i, k] = (vt[i] - v[i]) / hk
             G[3, k] = ga[k] / scale
         if mu < 0.0:
-            i0 = 0
-            for i in range(4):
-                if v[i] < v[i0]:
-                    i0 = i
-            gn = 0.0
-            for k in range(nj):
-                gn += G[i0, k] * G[i0, k]
-            mu = 0.05 / max(math.sqrt(gn), 1e-6)
+            mu = _maxmin_mu0(v, G, 4)
         accepted = False
         for _ls in range(10):
-            gmax = 0.0
-            for i in range(4):
-                gn = 0.0
-                for k in range(nj):
-                    gn += G[i, k] * G[i, k]
-                gmax = max(gmax, gn)
-            omega = 4.0 * mu * gmax
-            m = 0
-            for i in range(4):
-                if v[i] <= hq + omega:
-                    vs[m] = v[i]
-                    Gs[m, :] = G[i, :]
-                    m += 1
-            if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+            if not _maxmin_propose(v, G, 4, hq, mu, q, lower, upper, vs, Gs, d, qt):
                 break
-            drop = False
-            for k in range(nj):
-                if (q[k] <= lower[k] and d[k] < 0.0) or (q[k] >= upper[k] and d[k] > 0.0):
-                    for i in range(m):
-                        Gs[i, k] = 0.0
-                    drop = True
-            if drop and _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
-                break
-            for k in range(nj):
-                qt[k] = q[k] + d[k]
-            _clamp(qt, lower, upper)
             ht = _epmc_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
                               fp, tax, target, dmin, dmax, tol_rad, oR, op, R, p, a, vt)
             vt[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen,
@@ -801,44 +823,11 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
             for k in range(nj):
                 G[ia, k] = ga[k] / r
         if mu < 0.0:
-            i0 = 0
-            for i in range(npc):
-                if v[i] < v[i0]:
-                    i0 = i
-            gn = 0.0
-            for k in range(nj):
-                gn += G[i0, k] * G[i0, k]
-            mu = 0.05 / max(math.sqrt(gn), 1e-6)
+            mu = _maxmin_mu0(v, G, npc)
         accepted = False
         for _ls in range(10):
-            # only pieces that a step of this size can make the minimum enter the step's
-            # QP (the exact test below judges the step on all of them)
-            gmax = 0.0
-            for i in range(npc):
-                gn = 0.0
-                for k in range(nj):
-                    gn += G[i, k] * G[i, k]
-                gmax = max(gmax, gn)
-            omega = 4.0 * mu * gmax
-            m = 0
-            for i in range(npc):
-                if v[i] <= hq + omega:
-                    vs[m] = v[i]
-                    Gs[m, :] = G[i, :]
-                    m += 1
-            if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
+            if not _maxmin_propose(v, G, npc, hq, mu, q, lower, upper, vs, Gs, d, qt):
                 break
-            drop = False
-            for k in range(nj):
-                if (q[k] <= lower[k] and d[k] < 0.0) or (q[k] >= upper[k] and d[k] > 0.0):
-                    for i in range(m):
-                        Gs[i, k] = 0.0
-                    drop = True
-            if drop and _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
-                break
-            for k in range(nj):
-                qt[k] = q[k] + d[k]
-            _clamp(qt, lower, upper)
             ht = _view_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
                               fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, vt)
             vt[5] = _jl_piece(qt, lower, upper, gt)

@@ -234,25 +234,11 @@ def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
     b = small_map.config["build"]
     assert b["backward_pass"] is True
 
-    def build(backward):
-        cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30,
-                                          r_step=0.10),
-                          n_samples=b["n_samples"], seed=b["seed"], backward_pass=backward,
-                          branch_seeds_o=0, mirror=False)
-        return build_maps(spot, spot_source.urdf_text, spot_source.toml_text,
-                          spot_source.sha256, cfg).observation
-
-    fwd, full = build(False), build(True)
-    f, g = fwd.feasible.astype(bool), full.feasible.astype(bool)
-    assert np.all(g >= f)
-    added = np.argwhere(g & ~f)
-    assert len(added) > 0
-    cam, delta = spot.config.camera, spot.config.task.delta
-    for k, i, j in added:
-        T = fk_batch(spot.chain, spot.camera, full.q[k, i, j][None])[0]
-        c, r = np.array([full.x[i], full.y[j]]), float(full.r[k])
-        assert nsv.coverage_margin(T, cam, c, r) >= 0.0
-        assert nsv.area_ratio(T, cam, c, r) >= delta
+    fwd = _small_observation(spot, spot_source, b, backward_pass=False, branch_seeds_o=0,
+                             mirror=False)
+    full = _small_observation(spot, spot_source, b, backward_pass=True, branch_seeds_o=0,
+                              mirror=False)
+    _assert_only_adds_valid_views(spot, fwd, full)
 
 
 def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, spot,
@@ -363,15 +349,25 @@ def test_turn_pass_only_adds_valid_cells(small_map, spot, spot_source):
     b = small_map.config["build"]
     assert b["turn_offsets"] > 0
 
-    def build(turns):
-        cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30,
-                                          r_step=0.10),
-                          n_samples=b["n_samples"], seed=b["seed"], turn_offsets=turns,
-                          mirror=False)
-        return build_maps(spot, spot_source.urdf_text, spot_source.toml_text,
-                          spot_source.sha256, cfg).observation
+    before = _small_observation(spot, spot_source, b, turn_offsets=0, mirror=False)
+    after = _small_observation(spot, spot_source, b, turn_offsets=b["turn_offsets"],
+                               mirror=False)
+    added = _assert_only_adds_valid_views(spot, before, after)
+    assert not spot.collides(after.q[tuple(added.T)]).any()
 
-    before, after = build(0), build(b["turn_offsets"])
+
+def _small_observation(spot, spot_source, b, **kw):
+    """R_o of a build on the small map's grid and samples (``b``: its build config) with
+    the options ``kw`` changed."""
+    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
+                      n_samples=b["n_samples"], seed=b["seed"], **kw)
+    return build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                      cfg).observation
+
+
+def _assert_only_adds_valid_views(spot, before, after) -> np.ndarray:
+    """``after`` keeps every cell of ``before`` and adds some, whose witnesses hold NSV at
+    their cell centres (FK); returns the added cells (k, i, j)."""
     f, g = before.feasible.astype(bool), after.feasible.astype(bool)
     assert np.all(g >= f)
     added = np.argwhere(g & ~f)
@@ -382,4 +378,4 @@ def test_turn_pass_only_adds_valid_cells(small_map, spot, spot_source):
         c, r = np.array([after.x[i], after.y[j]]), float(after.r[k])
         assert nsv.coverage_margin(T, cam, c, r) >= 0.0
         assert nsv.area_ratio(T, cam, c, r) >= delta
-    assert not spot.collides(after.q[tuple(added.T)]).any()
+    return added
