@@ -118,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"  {r.describe()}", flush=True)
                     print(f"    {r.describe_quality()}")
                 print(f"  R_o per radius [border, solved]: {c.observation.per_layer}")
+                print(f"  off the border ring, also solved: R_m {c.manipulation.beyond}, "
+                      f"R_o {c.observation.beyond} cells")
         nb = {"R_m": c.manipulation.sampled, "R_o": c.observation.sampled}
         for k in ("R_m", "R_o"):
             print(f"  union of the {len(a.cross_seeds)} builds, {k}: {len(union[k])}/{nb[k]} "

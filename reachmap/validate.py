@@ -231,6 +231,10 @@ class FNMapResult:
         found_quality: with :func:`cross_check_border`, how far inside every constraint
             each found cell's witness is, from the re-check (:meth:`_Checker.
             least_margin`: the least margin, each divided by its scale), same order.
+        beyond: with :func:`cross_check_border`, the infeasible cells *off* the border
+            ring (no feasible 8-neighbour) that the other build solves, its witness
+            re-checked: a map whose border moved inwards has misses the ring alone does
+            not count.
     """
 
     name: str
@@ -242,6 +246,7 @@ class FNMapResult:
     per_layer: dict[str, list[int]] = field(default_factory=dict)
     seconds: float = 0.0
     found_quality: list[float] = field(default_factory=list)
+    beyond: int = 0
 
     @property
     def rate(self) -> float:
@@ -1116,6 +1121,15 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
                 out.found += 1
                 out.found_cells.append((i, j))
                 out.found_quality.append(ck.least_margin(q, v, r))
+        # the infeasible cells off the ring that the other build solves
+        off = ~feas & ~_border(feas)
+        sub = np.zeros_like(off)
+        ki, kj = np.nonzero(ii >= 0)[0], np.nonzero(jj >= 0)[0]
+        sub[np.ix_(ki, kj)] = ofeas[np.ix_(ii[ki], jj[kj])]
+        for i, j in np.argwhere(off & sub):
+            q = oq[ii[i], jj[j]]
+            if check(q, (x[i], y[j])).ok and not (coll and bool(ck.collides(q[None])[0])):
+                out.beyond += 1
         return out
 
     rm = census("R_m", mm.feasible.astype(bool), mm.x, mm.y, pm.feasible.astype(bool), pm.q,
@@ -1132,6 +1146,7 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
         ro.found += lay.found
         ro.found_cells += [(k, i, j) for i, j in lay.found_cells]
         ro.found_quality += lay.found_quality
+        ro.beyond += lay.beyond
         ro.per_layer[f"{r:.3f}"] = [lay.sampled, lay.found]
     dt = time.perf_counter() - t0
     rm.seconds = ro.seconds = dt
@@ -1271,6 +1286,8 @@ def cmd_validate(a: argparse.Namespace) -> int:
                 print("  " + r.describe("border cells").replace(" candidates)", " in all)"))
             for r in (c.manipulation, c.observation):
                 print("  " + r.describe_quality())
+            print(f"  off the border ring (no feasible neighbour here), also solved by it: "
+                  f"R_m {c.manipulation.beyond}, R_o {c.observation.beyond} cells")
     if not wr.ok:
         n = wr.manipulation.failed + wr.observation.failed
         first = (wr.manipulation.failures + wr.observation.failures)[:1]

@@ -412,6 +412,18 @@ def test_cross_check_counts_exactly_the_cells_another_build_solved(clean_map, rn
     line = rep.observation.describe_quality((0.0, float(np.median(v))))
     assert f"{len(v)} found witnesses" in line and f"{len(v)} with margin >= 0 (" in line
     assert f"{int((v >= np.median(v)).sum())} with margin >= {float(np.median(v)):g} " in line
+    assert rep.manipulation.beyond == 0 and rep.observation.beyond == 0  # all on the ring
+    # a 3 x 3 hole inside R_m: its 8 outer cells are on the ring, the centre is beyond it
+    f = clean_map.manipulation.feasible.astype(bool)
+    full = np.zeros_like(f)  # cells whose 5 x 5 neighbourhood is feasible
+    full[2:-2, 2:-2] = True
+    for di in (-2, -1, 0, 1, 2):
+        for dj in (-2, -1, 0, 1, 2):
+            full[2:-2, 2:-2] &= f[2 + di:f.shape[0] - 2 + di, 2 + dj:f.shape[1] - 2 + dj]
+    ci, cj = np.argwhere(full)[0]
+    block = [(ci + a, cj + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    rep = V.cross_check_border(_without(clean_map, block, []), clean_map)
+    assert rep.manipulation.found == 8 and rep.manipulation.beyond == 1
     # another grid extent (another build's sampled reach): aligned by cell centres
     mm, om = clean_map.manipulation, clean_map.observation
     crop = dataclasses.replace(
