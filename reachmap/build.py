@@ -198,6 +198,15 @@ def _group_seeds(cells: np.ndarray, Q: np.ndarray, per_cell: int, shape) -> tupl
     return np.stack([uniq // shape[1], uniq % shape[1]], 1), seeds
 
 
+def _best_points(Q: np.ndarray, score: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+    """Of the solutions Q (m, s, nq) with scores (m, s), the ``n`` best-scored of each row
+    in ``rows`` (k,), best first: (k, n', nq), NaN where the score is not finite."""
+    top = np.argsort(-score[rows], axis=1, kind="stable")[:, :n]
+    base = Q[rows[:, None], top]
+    base[~np.isfinite(score[rows[:, None], top])] = np.nan
+    return base
+
+
 class _Flood:
     """Continuation over one grid layer with a batch solver."""
 
@@ -305,9 +314,7 @@ class _Flood:
             stuck &= ~self.layer.feasible[i, j]
             if stuck.any() and self.clear is not None:
                 idx = np.nonzero(stuck)[0]
-                top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, : self.clear_seeds]
-                base = res.q[idx[:, None], top]
-                base[~np.isfinite(qual_ok[idx[:, None], top])] = np.nan
+                base = _best_points(res.q, qual_ok, idx, self.clear_seeds)
                 with self.solving_with(self.clear):
                     new[idx] |= self.attempt(cells[idx], base)
                 stuck &= ~self.layer.feasible[i, j]
@@ -320,10 +327,7 @@ class _Flood:
                 # every solution found collides: the collision-free ones are often close
                 # by (a link grazing the body), so restart from perturbed copies of them
                 idx = np.nonzero(stuck)[0]
-                top = np.argsort(-qual_ok[idx], axis=1, kind="stable")[:, :4]
-                base = res.q[idx[:, None], top]  # (m, 4, nq); NaN-free where ok
-                base[~np.isfinite(qual_ok[idx[:, None], top])] = np.nan
-                parts.append((idx, base, True))
+                parts.append((idx, _best_points(res.q, qual_ok, idx, 4), True))
         if misses and self.miss_score is not None:
             # no valid solution at all: the end points nearest to valid are often a short
             # jump from a valid one (a thin feasible set beside a local optimum); one round
@@ -333,10 +337,7 @@ class _Flood:
                 axis=1)
             idx = np.nonzero(miss)[0]
             if len(idx):
-                top = np.argsort(-sc[idx], axis=1, kind="stable")[:, : self.miss_points]
-                base = res.q[idx[:, None], top]
-                base[~np.isfinite(sc[idx[:, None], top])] = np.nan
-                parts.append((idx, base, False))
+                parts.append((idx, _best_points(res.q, sc, idx, self.miss_points), False))
         for idx, base, keep_base in parts:
             rng = np.random.default_rng(len(idx) * 7919 + retries)
             c = self.retry_copies if keep_base else self.miss_copies
@@ -839,11 +840,19 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     aim_off = np.concatenate([np.zeros((1, 3)), np.stack(
         [e_aim * np.cos(ang), e_aim * np.sin(ang), np.zeros(8)], 1)], 0)
 
+    def mpoi(cells: np.ndarray) -> np.ndarray:
+        """The MPOIs (m, 3) [m] at the centres of cells (m, 2)."""
+        return np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
+
+    def troi(cells: np.ndarray, r: float) -> np.ndarray:
+        """The TROI discs (m, 3) = (x, y, r) [m] at the centres of cells (m, 2)."""
+        return np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
+
     def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters,
                 aim: bool = False, early: int = 0) -> IKResult:
         """EPMC batch solver; with ``early`` > 0 the first ``early`` seeds of every cell
         are also solved stopping at the first valid iterate."""
-        tg = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.zeros(len(cells))], 1)
+        tg = mpoi(cells)
         aims = None
         if aim:  # cycle the aim offsets over the seeds of each cell
             k = np.arange(seeds.shape[1]) % len(aim_off)
@@ -888,8 +897,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         clear_m = None
         if cfg.clear_iters_m > 0:
             def clear_m(c: np.ndarray, sd: np.ndarray) -> IKResult:
-                tg = np.stack([x[c[:, 0]], y[c[:, 1]], np.zeros(len(c))], 1)
-                return solve_pointat_clear_batch(robot, tg, sd, iters=cfg.clear_iters_m)
+                return solve_pointat_clear_batch(robot, mpoi(c), sd, iters=cfg.clear_iters_m)
 
         fl = _Flood(shape, nq, solve_m, collide, cfg.max_seeds,
                     _SampleSeeds(P, Qm, x, y, cfg.sample_seeds, restarts[: cfg.restarts_m]),
@@ -935,8 +943,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         solve at quality ``good``; 0: at the first valid view)."""
 
         def solve(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
-            d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-            return solve_view_batch(robot, d, seeds, max_iter=iters, good=good,
+            return solve_view_batch(robot, troi(cells, r), seeds, max_iter=iters, good=good,
                                     refine_iters=refine_iters, refine_seeds=refine_seeds,
                                     occ_seeds=occ_seeds, n_ring=cfg.occlusion_ring)
 
@@ -963,8 +970,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         clear = None
         if cfg.clear_iters_o > 0:
             def clear(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
-                d = np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
-                return solve_view_clear_batch(robot, d, seeds, iters=cfg.clear_iters_o,
+                return solve_view_clear_batch(robot, troi(cells, r), seeds,
+                                              iters=cfg.clear_iters_o,
                                               n_ring=cfg.occlusion_ring)
 
         return dict(distinct=cfg.seed_distinct, clear=clear, clear_seeds=cfg.clear_seeds_o,

@@ -170,14 +170,14 @@ def _point_box_distance(p, T, half, n):
 
 
 @nb.njit(cache=True)
-def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen, grad_,
+def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_cen, grp_rad,
                    box_T, box_half, cap, g):
     """Least clearance [m] of the spheres (joint sj (ns,), centre sc (ns, 3) in its frame,
     radius sr (ns,)) from the boxes their mask smask (ns, nb) names, at the joint frames
     oR (nj, 3, 3), op (nj, 3) of an FK, capped at ``cap``; g (nj,) gets its gradient with
     respect to q (of the least pair: a subgradient; zero when capped).
 
-    A geometry's spheres (``group``: index ranges; ``gcen`` (ng, 3), ``grad_`` (ng,): a
+    A geometry's spheres (``group``: index ranges; ``grp_cen`` (ng, 3), ``grp_rad`` (ng,): a
     sphere around them) are skipped for a box that this bounding sphere clears by ``cap``.
     """
     nj = oR.shape[0]
@@ -191,12 +191,12 @@ def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen, 
         s0 = group[gi]
         j = sj[s0]
         for i in range(3):
-            c[i] = (op[j, i] + oR[j, i, 0] * gcen[gi, 0] + oR[j, i, 1] * gcen[gi, 1]
-                    + oR[j, i, 2] * gcen[gi, 2])
+            c[i] = (op[j, i] + oR[j, i, 0] * grp_cen[gi, 0] + oR[j, i, 1] * grp_cen[gi, 1]
+                    + oR[j, i, 2] * grp_cen[gi, 2])
         for b in range(box_T.shape[0]):
             if not smask[s0, b]:
                 continue
-            if _point_box_distance(c, box_T[b], box_half[b], n) - grad_[gi] >= best:
+            if _point_box_distance(c, box_T[b], box_half[b], n) - grp_rad[gi] >= best:
                 continue
             for s in range(s0, group[gi + 1]):
                 for i in range(3):
@@ -209,8 +209,8 @@ def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen, 
                     bc[:] = c
                     bn[:] = n
             for i in range(3):  # the group's centre again, for the next box
-                c[i] = (op[j, i] + oR[j, i, 0] * gcen[gi, 0] + oR[j, i, 1] * gcen[gi, 1]
-                        + oR[j, i, 2] * gcen[gi, 2])
+                c[i] = (op[j, i] + oR[j, i, 0] * grp_cen[gi, 0] + oR[j, i, 1] * grp_cen[gi, 1]
+                        + oR[j, i, 2] * grp_cen[gi, 2])
     for k in range(nj):
         g[k] = 0.0
     if bs < 0:

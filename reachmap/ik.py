@@ -266,6 +266,34 @@ def _pointat_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
     return dmid + dhalf * math.sin(t), err
 
 
+@nb.njit(cache=True)
+def _tool_margins(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
+                  target, oR, op, R, p, a):
+    """(distance [m], angle [rad]) of the tool at q from the MPOI ``target`` (3,)
+    (:func:`~reachmap.epmc._epmc_margins`); leaves the FK of q in oR, op and the tool
+    pose in R (3, 3), p (3,), its axis in a (3,)."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p)
+    _mv3(R, tax, a)
+    return _epmc_margins(p, a, target)
+
+
+@nb.njit(cache=True)
+def _pointat_verdict(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj,
+                     fR, fp, tax, target, eps_min, eps_max, tol_rad, oR, op, R, p, a, ok,
+                     quality, aux, j):
+    """EPMC of the solution q of seed j: writes aux[j] (distance, angle), ok[j] and
+    quality[j] (min of the joint-limit, band and pointing margins) of one target's rows."""
+    dist, ang = _tool_margins(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                              fp, tax, target, oR, op, R, p, a)
+    aux[j, 0] = dist
+    aux[j, 1] = ang
+    if eps_min <= dist <= eps_max and ang <= tol_rad:
+        ok[j] = True
+        quality[j] = min(_jl_margin(q, lower, upper),
+                         _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
+
+
 @nb.njit(cache=True, parallel=True)
 def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot, base_pos,
                    support, lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, max_iter,
@@ -276,6 +304,8 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
         av = np.empty(3)
         oR = np.empty((nj, 3, 3))
         op = np.empty((nj, 3))
+        R = np.empty((3, 3))
+        p = np.empty(3)
         for j in range(s):
             ok[i, j] = False
             quality[i, j] = -np.inf
@@ -288,16 +318,9 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
                          support, lower, upper, fj, fR, fp, tax, aims[i, j], eps_min, eps_max,
                          max_iter, tol, lam, k_null, targets[i], tol_rad, stop, qtmp)
             qout[i, j, :] = qtmp
-            _fk(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-            R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-            _mv3(R, tax, av)
-            dist, ang = _epmc_margins(p, av, targets[i])
-            aux[i, j, 0] = dist
-            aux[i, j, 1] = ang
-            if eps_min <= dist <= eps_max and ang <= tol_rad:
-                ok[i, j] = True
-                quality[i, j] = min(_jl_margin(qtmp, lower, upper),
-                                    _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
+            _pointat_verdict(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                             upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
+                             oR, op, R, p, av, ok[i], quality[i], aux[i], j)
 
 
 @nb.njit(cache=True)
@@ -359,10 +382,8 @@ def _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, f
     """The three EPMC margins of q, written to v (3,): (dist - dmin) / half band,
     (dmax - dist) / half band, 1 - angle / tol; returns their minimum (>= 0 iff EPMC
     holds). Leaves the FK of q in oR, op."""
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, p)
-    _mv3(R, tax, a)
-    dist, ang = _epmc_margins(p, a, target)
+    dist, ang = _tool_margins(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                              fp, tax, target, oR, op, R, p, a)
     half = 0.5 * (dmax - dmin)
     v[0] = (dist - dmin) / half
     v[1] = (dmax - dist) / half
@@ -373,7 +394,7 @@ def _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, f
 @nb.njit(cache=True)
 def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj,
                     fR, fp, tax, target, dmin, dmax, tol_rad, iters, good, sj, sc, sr, smask,
-                    group, gcen, grad_, cbox_T, cbox_half):
+                    group, grp_cen, grp_rad, cbox_T, cbox_half):
     """Maximise min(three EPMC margins, arm clearance / half band) from q by the proximal
     max-min steps of :func:`_view_refine` (forward-difference gradients of the EPMC
     margins, the exact gradient of the clearance of the least sphere-box pair, see
@@ -399,7 +420,7 @@ def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
     _clamp(q, lower, upper)
     hq = _epmc_pieces(q, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp, tax,
                       target, dmin, dmax, tol_rad, oR, op, R, p, a, v)
-    v[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen, grad_,
+    v[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_cen, grp_rad,
                           cbox_T, cbox_half, scale, ga) / scale
     hq = min(hq, v[3])
     mu = -1.0
@@ -425,8 +446,8 @@ def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                 break
             ht = _epmc_pieces(qt, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
                               fp, tax, target, dmin, dmax, tol_rad, oR, op, R, p, a, vt)
-            vt[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen,
-                                   grad_, cbox_T, cbox_half, scale, gat) / scale
+            vt[3] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_cen,
+                                   grp_rad, cbox_T, cbox_half, scale, gat) / scale
             ht = min(ht, vt[3])
             if ht > hq:
                 q[:] = qt
@@ -445,13 +466,15 @@ def _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
 @nb.njit(cache=True, parallel=True)
 def _pointat_clear_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, base_pos,
                          lower, upper, fj, fR, fp, tax, eps_min, eps_max, tol_rad, iters, sj,
-                         sc, sr, smask, group, gcen, grad_, cbox_T, cbox_half, qout, ok,
+                         sc, sr, smask, group, grp_cen, grp_rad, cbox_T, cbox_half, qout, ok,
                          quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
         av = np.empty(3)
         oR = np.empty((nj, 3, 3))
         op = np.empty((nj, 3))
+        R = np.empty((3, 3))
+        p = np.empty(3)
         for j in range(s):
             ok[i, j] = False
             quality[i, j] = -np.inf
@@ -463,19 +486,12 @@ def _pointat_clear_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot
             q = seeds[i, j].copy()
             _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                             upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
-                            iters, _REFINE_GOOD, sj, sc, sr, smask, group, gcen, grad_,
+                            iters, _REFINE_GOOD, sj, sc, sr, smask, group, grp_cen, grp_rad,
                             cbox_T, cbox_half)
             qout[i, j, :] = q
-            _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-            R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-            _mv3(R, tax, av)
-            dist, ang = _epmc_margins(p, av, targets[i])
-            aux[i, j, 0] = dist
-            aux[i, j, 1] = ang
-            if eps_min <= dist <= eps_max and ang <= tol_rad:
-                ok[i, j] = True
-                quality[i, j] = min(_jl_margin(q, lower, upper),
-                                    _epmc_quality(dist, ang, eps_min, eps_max, tol_rad))
+            _pointat_verdict(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                             upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
+                             oR, op, R, p, av, ok[i], quality[i], aux[i], j)
 
 
 # ------------------------------------------------------------------------------ view
@@ -745,7 +761,7 @@ def _jl_piece(q, lower, upper, g):
 @nb.njit(cache=True)
 def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper, fj, fR,
                  fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, iters, good, oR, op, T, box_T,
-                 box_half, occ_ring, sj, sc, sr, smask, group, gcen, grad_, cbox_T,
+                 box_half, occ_ring, sj, sc, sr, smask, group, grp_cen, grp_rad, cbox_T,
                  cbox_half):
     """Maximise the witness quality min(five NSV margins, joint-limit margin) from q.
 
@@ -761,7 +777,7 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
     samples) / r, differentiated through the camera centre; the caller still runs the
     exact occlusion test on the result.
 
-    With spheres (``sj`` ... ``grad_``, :func:`~reachmap.clearance._arm_clearance`) one
+    With spheres (``sj`` ... ``grp_rad``, :func:`~reachmap.clearance._arm_clearance`) one
     more margin joins: the arm's clearance from the body's boxes ``cbox_T``, ``cbox_half``
     (capped at r) / r, with its exact gradient at the least sphere-box pair; coal still
     judges the result.
@@ -797,8 +813,8 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
                                 gc) / r
         hq = min(hq, v[io])
     if arm:
-        v[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, gcen,
-                               grad_, cbox_T, cbox_half, r, ga) / r
+        v[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_cen,
+                               grp_rad, cbox_T, cbox_half, r, ga) / r
         hq = min(hq, v[ia])
     mu = -1.0
     h_ref = hq  # quality 10 steps ago
@@ -838,7 +854,7 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
                 ht = min(ht, vt[io])
             if arm:
                 vt[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask,
-                                        group, gcen, grad_, cbox_T, cbox_half, r, gat) / r
+                                        group, grp_cen, grp_rad, cbox_T, cbox_half, r, gat) / r
                 ht = min(ht, vt[ia])
             if ht > hq:
                 q[:] = qt
@@ -1076,7 +1092,7 @@ def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos,
 @nb.njit(cache=True, parallel=True)
 def _clear_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, upper,
                  fj, fR, fp, fx, fy, cx, cy, w, h, delta, box_T, box_half, n_ring, iters,
-                 occ_ring, sj, sc, sr, smask, group, gcen, grad_, cbox_T, cbox_half, qout, ok,
+                 occ_ring, sj, sc, sr, smask, group, grp_cen, grp_rad, cbox_T, cbox_half, qout, ok,
                  quality, aux):
     n, s, nj = seeds.shape
     for i in nb.prange(n):
@@ -1100,7 +1116,7 @@ def _clear_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos
                 _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                              upper, fj, fR, fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, iters,
                              _REFINE_GOOD, oR, op, T, box_T, box_half, ring, sj, sc, sr,
-                             smask, group, gcen, grad_, cbox_T, cbox_half)
+                             smask, group, grp_cen, grp_rad, cbox_T, cbox_half)
                 cov, ratio, qual = _view_quality(q, parent, rot, pos, axis, jtype, base_rot,
                                                  base_pos, lower, upper, fj, fR, fp, fx, fy,
                                                  cx, cy, w, h, xc, yc, r, delta, oR, op, T)

@@ -1107,28 +1107,22 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
                r: float | None = None) -> FNMapResult:
         out = FNMapResult(name)
         ii, jj = grid_index(x, ox), grid_index(y, oy)
-        cells = np.argwhere(_border(feas))
-        out.candidates = out.sampled = len(cells)
-        i2, j2 = ii[cells[:, 0]], jj[cells[:, 1]]
-        on = (i2 >= 0) & (j2 >= 0)
-        cand = np.zeros(len(cells), bool)
-        cand[on] = ofeas[i2[on], j2[on]]
-        for c in np.nonzero(cand)[0]:
-            q = oq[i2[c], j2[c]]
-            i, j = int(cells[c, 0]), int(cells[c, 1])
-            v = check(q, (x[i], y[j]))
-            if v.ok and not (coll and bool(ck.collides(q[None])[0])):
-                out.found += 1
-                out.found_cells.append((i, j))
-                out.found_quality.append(ck.least_margin(q, v, r))
-        # the infeasible cells off the ring that the other build solves
-        off = ~feas & ~_border(feas)
-        sub = np.zeros_like(off)
+        ring = _border(feas)
+        out.candidates = out.sampled = int(ring.sum())
+        # the other build's feasibility on this grid (False where its grid has no cell)
+        theirs = np.zeros_like(feas)
         ki, kj = np.nonzero(ii >= 0)[0], np.nonzero(jj >= 0)[0]
-        sub[np.ix_(ki, kj)] = ofeas[np.ix_(ii[ki], jj[kj])]
-        for i, j in np.argwhere(off & sub):
+        theirs[np.ix_(ki, kj)] = ofeas[np.ix_(ii[ki], jj[kj])]
+        for i, j in np.argwhere(~feas & theirs):  # row-major: the ring's cells in order
             q = oq[ii[i], jj[j]]
-            if check(q, (x[i], y[j])).ok and not (coll and bool(ck.collides(q[None])[0])):
+            v = check(q, (x[i], y[j]))
+            if not v.ok or (coll and bool(ck.collides(q[None])[0])):
+                continue
+            if ring[i, j]:
+                out.found += 1
+                out.found_cells.append((int(i), int(j)))
+                out.found_quality.append(ck.least_margin(q, v, r))
+            else:  # off the ring
                 out.beyond += 1
         return out
 
