@@ -107,10 +107,11 @@ class RobotModel:
         ``pin.computeCollisionsInParallel`` over a ``pin.GeometryPool`` (one
         GeometryData per thread, numba's thread count); smaller ones to
         ``pin.computeCollisions`` configuration by configuration (about 15 us each). Every
-        GeometryData has coal's GJK warm start disabled (:func:`geometry_data`): with the
-        cached guess from the previous configuration, coal was measured to miss about 1 in
-        30,000 collisions here (pin 4.1, coal 3.0). Both paths give the same answers (a
-        test compares them); the pool's is about twice as fast on two cores.
+        GeometryData has its requests set by :func:`robust_requests` (no GJK warm start,
+        contacts on): with coal's defaults, real collisions were missed (1 in 30,000 with
+        the warm start; deep torch-leg penetrations without contacts). Both paths give the
+        same answers (a test compares them); the pool's is about twice as fast on two
+        cores.
 
         Args:
             Q: configurations [rad], shape (n, nq).
@@ -154,28 +155,41 @@ class RobotModel:
         return out
 
 
-def _no_warm_start(gdata: pin.GeometryData) -> None:
+def robust_requests(gdata: pin.GeometryData) -> pin.GeometryData:
+    """Set every collision request of ``gdata`` (changed in place, and returned) so that
+    coal's answer does not depend on earlier queries and does not miss penetrations.
+
+    Two coal 3.0 behaviours (through pin 4.1) made it report real collisions as free:
+
+    * the GJK warm start (``enable_cached_gjk_guess``, on in a ``GeometryData``): the
+      guess cached from the previous configuration missed about 1 in 30,000 collisions;
+    * ``enable_contact = False`` (Pinocchio's default): the GJK-only answer missed deep
+      penetrations of the torch cylinder into a leg box (12 of the 17,598 R_m witnesses of
+      the 2026-12-14 default map, up to 4.7 cm deep, confirmed by signed distances and by
+      points of the cylinder sampled inside the box). With contacts on (EPA after GJK) all
+      of them are found, at no extra cost on collision-free configurations.
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         for req in gdata.collisionRequests:
             req.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
             req.enable_cached_gjk_guess = False
+            req.enable_contact = True
+    return gdata
 
 
 def geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
-    """GeometryData with coal's GJK warm start disabled, so each query is independent of the
-    previous one (the cached guess made coal miss real collisions)."""
-    gdata = pin.GeometryData(geom)
-    _no_warm_start(gdata)
-    return gdata
+    """GeometryData whose collision queries are independent of the previous one and compute
+    contacts (:func:`robust_requests`: both settings made coal miss real collisions)."""
+    return robust_requests(pin.GeometryData(geom))
 
 
 def geometry_pool(model: pin.Model, geom: pin.GeometryModel, size: int) -> pin.GeometryPool:
     """A ``pin.GeometryPool`` of ``size`` model/geometry data copies for
-    ``pin.computeCollisionsInParallel``, each with the GJK warm start disabled."""
+    ``pin.computeCollisionsInParallel``, each with :func:`robust_requests`."""
     pool = pin.GeometryPool(model, geom, size)
     for k in range(pool.size()):
-        _no_warm_start(pool.getGeometryData(k))  # a reference: changed in place
+        robust_requests(pool.getGeometryData(k))  # a reference: changed in place
     return pool
 
 

@@ -30,7 +30,10 @@ Check names (the ``checks`` of a :class:`WitnessFailure`):
 ``nsv_area_ratio``    image area / image size below ``delta`` (eq. 3), or unbounded image
 ``nsv_xcheck``        the sampled projection of the disc disagrees with the closed forms
 ``occlusion``         the body boxes hide part of the disc (sampled ray test)
-``collision``         the configuration is in collision (only when ``collision_checked``)
+``collision``         the configuration is in collision (only when ``collision_checked``):
+                      coal's collision query says so, or its signed distance is below
+                      -1e-6 m (two code paths of coal; the collision query alone, with
+                      coal's default requests, missed torch-leg penetrations)
 
 Tolerance: ``tol`` (default 1e-9, in metres, radians or relative area) only absorbs
 floating-point differences between Pinocchio and the builder's compiled FK (they agree to
@@ -88,6 +91,9 @@ _XCHECK_PX = 1e-6
 # Occlusion samples on the TROI boundary for maps whose config does not record them (the
 # builder has used 128 since the dense re-check found views hidden between 32 samples).
 _BUILD_OCCLUSION_RING = 128
+#: A witness whose coal signed distance is below minus this [m] collides, whatever the
+#: collision query says (the two queries are different code paths in coal).
+_PENETRATION_TOL = 1e-6
 #: Failures kept with full detail in a report (all are counted).
 _MAX_DETAILS = 200
 #: Z value of the 95 % two-sided normal quantile (Wilson interval).
@@ -154,7 +160,9 @@ class MapWitnessStats:
         worst: the smallest margin of each kind over all witnesses, with its cell:
             ``joint_limit`` [rad], ``distance_band`` [m], ``pointing`` [deg] for R_m;
             ``joint_limit`` [rad], ``coverage`` [m], ``area_ratio`` (ratio - delta) [-],
-            ``xcheck_area_rel`` (largest relative area disagreement) for R_o.
+            ``xcheck_area_rel`` (largest relative area disagreement) for R_o;
+            ``clearance`` [m] (least signed distance of the collision pairs) for both
+            when collisions are checked.
         occluded_dense: witnesses that pass, but whose view is hidden when the occlusion
             test samples 4x more points (128 on the boundary instead of 32): not a
             failure (the constraint is defined with 32), a measure of how much the
@@ -427,12 +435,15 @@ class _Checker:
     def collides(self, Q: np.ndarray) -> np.ndarray:
         """Collision flags (coal, via Pinocchio) of map-order configurations (n, nq).
 
-        Not :meth:`RobotModel.collides`: with one ``GeometryData`` reused over many
-        configurations (its serial loop and ``GeometryPool``), coal warm-starts GJK from
+        Not :meth:`RobotModel.collides`, but the same two coal settings, made here: with
+        one ``GeometryData`` reused over many configurations, coal warm-starts GJK from
         the previous query (``enable_cached_gjk_guess``, on by default) and then misses
-        some penetrations (torch cylinder against a leg box, found by this validator).
-        Here the warm start is switched off; without that switch a fresh
-        ``GeometryData`` is made per configuration.
+        some penetrations (torch cylinder against a leg box, found by this validator);
+        and without contacts (``enable_contact``, off by default) its GJK-only answer
+        missed deeper ones (up to 4.7 cm, found by the signed distances of
+        :meth:`penetration`). Here the warm start is off and contacts are on; if coal
+        cannot switch the warm start off, a fresh ``GeometryData`` is made per
+        configuration.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out = np.zeros(len(Q), dtype=bool)
@@ -442,25 +453,50 @@ class _Checker:
         gdata = self._gdata()
         for n, q in enumerate(Q):
             self.q_pin[self.idx] = q
-            g = gdata if gdata is not None else pin.GeometryData(geom)
+            g = gdata if gdata is not None else self._requests(pin.GeometryData(geom), False)
             out[n] = pin.computeCollisions(self.model, self.data, geom, g, self.q_pin, True)
         return out
 
-    def _gdata(self) -> pin.GeometryData | None:
-        """A GeometryData without GJK warm start, or None if coal cannot switch it off."""
-        if getattr(self, "_gd", False) is False:
-            import warnings
+    def clearance(self, Q: np.ndarray) -> np.ndarray:
+        """Least signed distance [m] over the collision pairs (negative: penetration) of
+        map-order configurations (n, nq): coal's distance query (GJK to convergence, EPA
+        inside), a second opinion beside :meth:`collides`' collision query. 0 without
+        collision pairs."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = np.zeros(len(Q))
+        geom = self.robot.geom
+        if len(geom.collisionPairs) == 0:
+            return out
+        if getattr(self, "_gd_dist", None) is None:
+            self._gd_dist = pin.GeometryData(geom)
+        g = self._gd_dist
+        for n, q in enumerate(Q):
+            self.q_pin[self.idx] = q
+            k = pin.computeDistances(self.model, self.data, geom, g, self.q_pin)
+            out[n] = g.distanceResults[k].min_distance
+        return out
 
-            gd = pin.GeometryData(self.robot.geom)
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", DeprecationWarning)
-                    for req in gd.collisionRequests:
-                        req.enable_cached_gjk_guess = False
-                self._gd = gd
-            except AttributeError:  # pragma: no cover - other coal versions
-                self._gd = None
+    def _gdata(self) -> pin.GeometryData | None:
+        """A GeometryData without GJK warm start and with contacts, or None if coal
+        cannot switch the warm start off."""
+        if getattr(self, "_gd", False) is False:
+            self._gd = self._requests(pin.GeometryData(self.robot.geom))
         return self._gd
+
+    @staticmethod
+    def _requests(gd: pin.GeometryData, warm_off: bool = True) -> pin.GeometryData | None:
+        import warnings
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                for req in gd.collisionRequests:
+                    req.enable_contact = True
+                    if warm_off:
+                        req.enable_cached_gjk_guess = False
+        except AttributeError:  # pragma: no cover - other coal versions
+            return None
+        return gd
 
     # -- checks
 
@@ -698,16 +734,21 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
             Q = np.array([q[c] for c in cells])
             fin = np.all(np.isfinite(Q), axis=1)
             col = np.zeros(len(cells), dtype=bool)
+            dist = np.full(len(cells), np.inf)
             if fin.any():
                 col[fin] = ck.collides(Q[fin])
-            for c, hit in zip(cells, col, strict=True):
-                if hit:
-                    v = verdicts[(name, c)]
+                dist[fin] = ck.clearance(Q[fin])
+            for c, hit, d in zip(cells, col, dist, strict=True):
+                v = verdicts[(name, c)]
+                if np.isfinite(d):
+                    v.margins["clearance"] = float(d)
+                if hit or d < -_PENETRATION_TOL:
                     qp = ck.q_pin.copy()
                     qp[ck.idx] = q[c]
                     pairs = ck.robot.colliding_pairs(qp)[:2]
-                    what = "in collision (coal): " + (", ".join("/".join(p) for p in pairs)
-                                                      or "?")
+                    what = ("in collision (coal)" if hit else
+                            f"penetration {-d * 1e3:.3g} mm (coal distance)") + ": " + (
+                        ", ".join("/".join(p) for p in pairs) or "?")
                     verdicts[(name, c)] = _Verdict(v.failed + ("collision",), v.margins,
                                                    f"{v.detail}, {what}" if v.detail else what)
 
@@ -1216,7 +1257,7 @@ def find_witness(m: ReachMap, which: str, cell: Sequence[int], restarts: int = 1
 
 def _fmt_worst(stats: MapWitnessStats) -> str:
     units = {"joint_limit": "rad", "distance_band": "m", "pointing": "deg", "coverage": "m",
-             "area_ratio": "", "xcheck_area_rel": "(rel)"}
+             "area_ratio": "", "xcheck_area_rel": "(rel)", "clearance": "m"}
     parts = []
     for k, w in stats.worst.items():
         parts.append(f"{k} {w['value']:.3g} {units.get(k, '')}".rstrip())

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import near_contact_configs
+from conftest import TORCH_IN_LEG, near_contact_configs
 
 from reachmap.config import CameraConfig, GridConfig, RobotConfig
 from reachmap.errors import ConfigError, FrameNotFound, RobotModelError
@@ -171,6 +171,63 @@ def test_pooled_collision_check_matches_fresh_geometry_data(small_map, spot):
         assert np.array_equal(spot.collides(Q), truth)  # serial
     finally:
         numba.set_num_threads(nt)
+
+
+def _cylinder_points_in_box(robot, q, cyl: str, box: str, n: int = 20_000) -> int:
+    """How many of n points sampled in the cylinder geometry ``cyl`` lie inside the box
+    geometry ``box`` at q: plain geometry from Pinocchio's placements, no coal query."""
+    geom = robot.geom
+    names = [o.name for o in geom.geometryObjects]
+    oc, ob = geom.geometryObjects[names.index(cyl)], geom.geometryObjects[names.index(box)]
+    data, gdata = robot.model.createData(), pin.GeometryData(geom)
+    pin.updateGeometryPlacements(robot.model, data, geom, gdata, np.asarray(q, float))
+    Mc, Mb = gdata.oMg[names.index(cyl)], gdata.oMg[names.index(box)]
+    rng = np.random.default_rng(0)
+    rad = oc.geometry.radius * np.sqrt(rng.uniform(0, 1, n))
+    th = rng.uniform(0, 2 * np.pi, n)
+    P = np.stack([rad * np.cos(th), rad * np.sin(th),
+                  rng.uniform(-oc.geometry.halfLength, oc.geometry.halfLength, n)], 1)
+    W = P @ Mc.rotation.T + Mc.translation
+    B = (W - Mb.translation) @ Mb.rotation
+    return int(np.all(np.abs(B) <= np.asarray(ob.geometry.halfSide), axis=1).sum())
+
+
+@pytest.mark.parametrize("box,q", TORCH_IN_LEG)
+def test_collides_finds_the_torch_inside_a_leg(spot, box, q):
+    """Configurations where the torch cylinder is inside a leg box (points of it sampled
+    inside the box, no coal) are collisions for the serial and the pooled checks and for
+    the validator, and their signed distance is negative."""
+    import numba
+
+    from reachmap.robot import _POOL_MIN, geometry_data
+
+    assert _cylinder_points_in_box(spot, q, "torch_0", box) >= 10
+    Q = np.array([q] * _POOL_MIN)
+    assert spot.collides(Q[:1])[0]
+    if numba.get_num_threads() >= 2:
+        assert spot.collides(Q).all()  # pooled
+    data, geom = spot.model.createData(), spot.geom
+    gd = geometry_data(geom)
+    pin.computeDistances(spot.model, data, geom, gd, np.asarray(q, float))
+    assert min(r.min_distance for r in gd.distanceResults) < -1e-3
+
+
+def test_collides_agrees_with_signed_distances(small_map, spot):
+    """Near contact, a configuration collides exactly when coal's least signed distance over
+    the collision pairs (computeDistances: another query) is negative; touching
+    configurations (|distance| < 1e-6) may go either way."""
+    Q = near_contact_configs(small_map, spot, 1500, seed=8)
+    data, geom = spot.model.createData(), spot.geom
+    gd = pin.GeometryData(geom)
+    d = []
+    for q in Q:
+        pin.computeDistances(spot.model, data, geom, gd, q)
+        d.append(min(r.min_distance for r in gd.distanceResults))
+    d = np.array(d)
+    col = spot.collides(Q)
+    assert 0.05 < col.mean() < 0.95  # really near contact
+    clear = np.abs(d) >= 1e-6
+    assert np.array_equal(col[clear], d[clear] < 0)
 
 
 def test_collision_caches_follow_the_geometry(spot, rng):

@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import near_contact_configs
+from conftest import TORCH_IN_LEG, near_contact_configs
 
 from reachmap import nsv
 from reachmap import validate as V
@@ -187,6 +187,24 @@ def test_corrupted_witnesses_are_reported(clean_map, spot):
     assert "nsv_coverage" in got[("R_o", (0,) + f)]
     assert not rep.ok and rep.manipulation.failed == 4 and rep.observation.failed == 2
     assert rep.manipulation.failed_by_check["finite"] == 1
+
+
+def test_torch_inside_a_leg_fails_the_recheck(clean_map, spot, monkeypatch):
+    """A witness with the torch 4.7 cm inside a leg box (one that coal's default collision
+    requests called free) fails the collision check, through the collision query and,
+    with that query blinded, through the signed distance alone."""
+    mm = clean_map.manipulation
+    a = tuple(interior(mm.feasible)[0])
+    mq = mm.q.copy()
+    mq[a] = TORCH_IN_LEG[3][1]
+    bad = with_layers(clean_map, mq=mq)
+    got = failed_cells(V.recheck_witnesses(bad))
+    assert "collision" in got[("R_m", a)]
+    monkeypatch.setattr(V._Checker, "collides", lambda self, Q: np.zeros(len(Q), bool))
+    rep = V.recheck_witnesses(bad)
+    assert "collision" in failed_cells(rep)[("R_m", a)]
+    assert rep.manipulation.worst["clearance"]["value"] < -0.04
+    assert any("penetration" in f.detail for f in rep.manipulation.failures)
 
 
 def _tip_distances_and_angles(spot, m):
