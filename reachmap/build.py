@@ -99,10 +99,6 @@ class BuildConfig:
     #                                 stopping at the first valid view
     closure_perturb_o: int = 0  # closure: perturbed copies of the best neighbour (R_o)
     closure_sigma_o: float = 0.15  # their standard deviation [rad]
-    perturb_window_o: float = -1.0  # >= 0: the copies only for cells still infeasible after
-    # the closure's other seeds, whose best end point came within this of valid (least
-    # normalised NSV margin), solved from the best perturb_base_o neighbours, all refined
-    perturb_base_o: int = 1
     miss_points_o: int = 1  # R_o closures: a border cell left without any valid view is
     #                         solved again from perturbed copies of this many of its best
     #                         end points (0: off) ...
@@ -225,23 +221,8 @@ class _Flood:
                  miss_points: int = 1, miss_copies: int = 8,
                  early: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
                  clear: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
-                 clear_seeds: int = 4,
-                 near: Callable[[np.ndarray, IKResult], np.ndarray] | None = None,
-                 near_window: float = 0.0,
-                 perturb_solve: Callable[[np.ndarray, np.ndarray], IKResult] | None = None,
-                 perturb_base: int = 1):
+                 clear_seeds: int = 4):
         self.shape = shape
-        # with perturb_solve, the closure's perturbed copies of the best perturb_base
-        # neighbour witnesses are not solved beside the other seeds of every border cell
-        # but afterwards, with perturb_solve, and only for the cells still infeasible whose
-        # best end point so far came within near_window of valid: near(cells, res) (m,)
-        # is the least normalised margin of a cell's best end point (>= 0: valid, maybe
-        # hidden or colliding), remembered per cell in best_near over the closures
-        self.near = near
-        self.near_window = near_window
-        self.perturb_solve = perturb_solve
-        self.perturb_base = perturb_base
-        self.best_near = np.full(shape, -np.inf)
         # with retries, a cell whose every valid solution collides is first solved from its
         # best clear_seeds colliding solutions with ``clear`` (a solver that climbs the
         # arm's clearance from the body as one more margin)
@@ -290,8 +271,6 @@ class _Flood:
         res = self.solve(cells, seeds)
         self.layer.solves += int(np.isfinite(seeds[:, :, 0]).sum())
         i, j = cells[:, 0], cells[:, 1]
-        if self.near is not None and retries > 0:
-            self.best_near[i, j] = np.maximum(self.best_near[i, j], self.near(cells, res))
         rows = np.arange(len(cells))
         qual = np.where(res.ok, res.quality, -np.inf)
         if self.collide is None:
@@ -437,7 +416,7 @@ class _Flood:
             self.closed_cnt[cells[:, 0], cells[:, 1]] = cnt[cells[:, 0], cells[:, 1]]
             nbr = self.neighbour_seeds(cells)
             parts = [nbr]
-            if self.perturb > 0 and self.limits is not None and self.perturb_solve is None:
+            if self.perturb > 0 and self.limits is not None:
                 # local restarts around the best neighbour witness: near the body the
                 # collision-free solutions are thin sets next to colliding ones
                 rng = np.random.default_rng(len(cells))
@@ -450,30 +429,9 @@ class _Flood:
             seeds = np.concatenate(parts, axis=1)
             with self.solving_with(strong or self.solve):
                 new = self.attempt(cells, seeds, self.collision_retries)
-            if self.perturb > 0 and self.limits is not None and self.perturb_solve is not None:
-                new |= self._perturbed(cells, nbr)
             if not new.any():
                 return
             self.run(progress)
-
-    def _perturbed(self, cells: np.ndarray, nbr: np.ndarray) -> np.ndarray:
-        """The closure's second stage: the cells (m, 2) still infeasible whose best end
-        point came within near_window of valid, from perturbed copies of their best
-        perturb_base neighbour witnesses nbr (m, s, nq). Returns the newly feasible mask."""
-        i, j = cells[:, 0], cells[:, 1]
-        idx = np.nonzero(~self.layer.feasible[i, j]
-                         & (self.best_near[i, j] >= -self.near_window))[0]
-        new = np.zeros(len(cells), bool)
-        if len(idx) == 0:
-            return new
-        base = nbr[idx, : self.perturb_base]
-        rng = np.random.default_rng(len(idx))
-        P = base[:, :, None, :] + rng.normal(0.0, self.perturb_sigma,
-                                             base.shape[:2] + (self.perturb, base.shape[2]))
-        P = np.clip(P, *self.limits).reshape(len(idx), -1, base.shape[2])
-        with self.solving_with(self.perturb_solve):
-            new[idx] = self.attempt(cells[idx], P, self.collision_retries)
-        return new
 
     def run(self, progress: Callable[[int], None] | None = None) -> None:
         """Grow from the feasible cells until no frontier cell becomes feasible."""
@@ -1004,19 +962,6 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
         return score
 
-    def view_near(r: float) -> Callable[[np.ndarray, IKResult], np.ndarray]:
-        """The least normalised NSV margin of each cell's best end point (m,), -inf where
-        no seed was solved."""
-        delta = task.delta
-
-        def near(cells: np.ndarray, res: IKResult) -> np.ndarray:
-            with np.errstate(invalid="ignore"):
-                g = np.minimum(res.aux[..., 0] / r, (res.aux[..., 1] - delta) / delta)
-            g = np.where(np.isnan(g), -np.inf, g)
-            return g.max(axis=1) if g.shape[1] else np.full(len(cells), -np.inf)
-
-        return near
-
     def retry_options(r: float, iters: int) -> dict:
         """The R_o :class:`_Flood` options of the forward layers and the backward pass:
         distinct seeds, the clearance re-solve of colliding cells, near-miss retries and,
@@ -1056,16 +1001,9 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             solve_o = view_solver(r, cfg.view_iters, cfg.view_refine_iters,
                                   cfg.view_refine_seeds, 0)
 
-            staged = cfg.closure_perturb_o > 0 and cfg.perturb_window_o >= 0
             fl = _Flood(shape, nq, solve_o, collide, cfg.max_seeds,
                         seeds_o if k == 0 else seeds_o_next, (lo, hi),
                         cfg.closure_perturb_o, cfg.closure_sigma_o, cfg.collision_retries,
-                        near=view_near(r) if staged else None,
-                        near_window=cfg.perturb_window_o, perturb_base=cfg.perturb_base_o,
-                        perturb_solve=view_solver(
-                            r, cfg.closure_iters_o, cfg.closure_refine_o,
-                            cfg.perturb_base_o * cfg.closure_perturb_o,
-                            cfg.closure_occlusion_seeds_o) if staged else None,
                         **retry_options(r, cfg.closure_iters_o))
             if k > 0:
                 prev = layers_o[-1]
@@ -1206,7 +1144,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     config["build"] = cfg.to_dict()
     config["collision_model"] = {
         "pairs": len(robot.geom.collisionPairs) if cfg.collision else 0,
-        "ground_slab": True, "gjk_warm_start": False,
+        "ground_slab": True, "gjk_warm_start": False, "contacts": True,
         "excluded_in_contact_at_reference": [list(p) for p in robot.excluded_pairs],
         "occlusion_boxes": list(robot.body_boxes.names),
     }
