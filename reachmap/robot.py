@@ -167,7 +167,7 @@ def robust_requests(gdata: pin.GeometryData) -> pin.GeometryData:
       penetrations of the torch cylinder into a leg box (12 of the 17,598 R_m witnesses of
       the 2026-12-14 default map, up to 4.7 cm deep, confirmed by signed distances and by
       points of the cylinder sampled inside the box). With contacts on (EPA after GJK) all
-      of them are found, at no extra cost on collision-free configurations.
+      of them are found (68 against 59 us per configuration near contact here).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
