@@ -441,7 +441,7 @@ class _Checker:
         some penetrations (torch cylinder against a leg box, found by this validator);
         and without contacts (``enable_contact``, off by default) its GJK-only answer
         missed deeper ones (up to 4.7 cm, found by the signed distances of
-        :meth:`penetration`). Here the warm start is off and contacts are on; if coal
+        :meth:`clearance`). Here the warm start is off and contacts are on; if coal
         cannot switch the warm start off, a fresh ``GeometryData`` is made per
         configuration.
         """
@@ -453,7 +453,7 @@ class _Checker:
         gdata = self._gdata()
         for n, q in enumerate(Q):
             self.q_pin[self.idx] = q
-            g = gdata if gdata is not None else self._requests(pin.GeometryData(geom), False)
+            g = gdata if gdata is not None else self._contacts(pin.GeometryData(geom))
             out[n] = pin.computeCollisions(self.model, self.data, geom, g, self.q_pin, True)
         return out
 
@@ -480,22 +480,24 @@ class _Checker:
         """A GeometryData without GJK warm start and with contacts, or None if coal
         cannot switch the warm start off."""
         if getattr(self, "_gd", False) is False:
-            self._gd = self._requests(pin.GeometryData(self.robot.geom))
+            import warnings
+
+            gd = self._contacts(pin.GeometryData(self.robot.geom))
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    for req in gd.collisionRequests:
+                        req.enable_cached_gjk_guess = False
+                self._gd = gd
+            except AttributeError:  # pragma: no cover - other coal versions
+                self._gd = None
         return self._gd
 
     @staticmethod
-    def _requests(gd: pin.GeometryData, warm_off: bool = True) -> pin.GeometryData | None:
-        import warnings
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                for req in gd.collisionRequests:
-                    req.enable_contact = True
-                    if warm_off:
-                        req.enable_cached_gjk_guess = False
-        except AttributeError:  # pragma: no cover - other coal versions
-            return None
+    def _contacts(gd: pin.GeometryData) -> pin.GeometryData:
+        """``gd`` with contacts on in every collision request (changed in place)."""
+        for req in gd.collisionRequests:
+            req.enable_contact = True
         return gd
 
     # -- checks

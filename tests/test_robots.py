@@ -195,8 +195,8 @@ def _cylinder_points_in_box(robot, q, cyl: str, box: str, n: int = 20_000) -> in
 @pytest.mark.parametrize("box,q", TORCH_IN_LEG)
 def test_collides_finds_the_torch_inside_a_leg(spot, box, q):
     """Configurations where the torch cylinder is inside a leg box (points of it sampled
-    inside the box, no coal) are collisions for the serial and the pooled checks and for
-    the validator, and their signed distance is negative."""
+    inside the box, no coal) are collisions for the serial and the pooled checks, and
+    their signed distance is negative (the validator: test_validate.py)."""
     import numba
 
     from reachmap.robot import _POOL_MIN, geometry_data
