@@ -10,13 +10,19 @@ Builds the map with the CLI (``python cli.py build``) if the file is missing, th
 Usage::
 
     python benchmarks/validate_default.py [--map maps/spot_z1.h5] [--samples 400]
-        [--seed 0] [--restarts 16] [--power 100] [--cross-seeds 1 2] [--json-out FILE]
+        [--seed 0] [--restarts 16] [--power 100] [--cross-seeds 1 2]
+        [--against OTHER.h5 ...] [--sensitivity 120] [--json-out FILE]
 
 ``--cross-seeds`` also builds the same robot with other build seeds (``cli.py build
 --seed N``, into a temporary folder, about 2 minutes each) and counts the border cells of
 the map that those builds solved, their witnesses re-checked
 (:func:`reachmap.validate.cross_check_border`): a stronger lower bound on the false
 negatives than the restart search, which seldom finds the cells the builder misses.
+``--against`` uses finished maps of other builds instead. ``--sensitivity N`` then runs
+the restart search (``--restarts``) on the cells those builds solved (all R_m ones, N of
+the R_o ones; :func:`reachmap.validate.search_cells`): the share it finds is its
+sensitivity on the builder's real misses, and the union share times it estimates what a
+restart search of that size reports.
 
 With 400 samples per map and no false negative found, the 95 % Wilson upper bound is
 0.95 %, the smallest sample that can show "at most 1 %".
@@ -48,6 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cross-seeds", type=int, nargs="*", default=[],
                     help="also build with these build seeds and count the border cells "
                          "they solve")
+    ap.add_argument("--against", nargs="*", default=[],
+                    help="finished maps of other builds to cross-check against")
+    ap.add_argument("--sensitivity", type=int, default=0,
+                    help="run the restart search on this many of the R_o cells (and all "
+                         "R_m cells) that the other builds solved")
     ap.add_argument("--json-out", help="also write every figure to this JSON file")
     a = ap.parse_args(argv)
 
@@ -97,10 +108,13 @@ def main(argv: list[str] | None = None) -> int:
         print("search power (hidden feasible border cells recovered):")
         for r in (pw.manipulation, pw.observation):
             print(f"  {r.describe('hidden cells')} [{r.seconds:.1f} s]", flush=True)
-    cross = {}
-    if a.cross_seeds:
-        union = {"R_m": set(), "R_o": set()}
+    cross: dict = {}
+    sens = None
+    if a.cross_seeds or a.against:
+        union: dict[str, set] = {"R_m": set(), "R_o": set()}
+        nb = {}
         with tempfile.TemporaryDirectory() as tmp:
+            others = [(f"file {p}", Path(p), 0.0) for p in a.against]
             for sd in a.cross_seeds:
                 out = Path(tmp) / f"seed{sd}.h5"
                 tb = time.perf_counter()
@@ -108,23 +122,43 @@ def main(argv: list[str] | None = None) -> int:
                                 m.robot, "--resolution", str(m.manipulation.resolution),
                                 "--seed", str(sd), "--out", str(out), "--no-progress"],
                                check=True, cwd=REPO, stdout=subprocess.DEVNULL)
-                tb = time.perf_counter() - tb
+                others.append((f"seed {sd}", out, time.perf_counter() - tb))
+            for name, out, tb in others:
                 c = V.cross_check_border(m, load_map(out), _checker=ck)
-                cross[str(sd)] = c.to_dict()
-                print(f"border cells solved by a build with seed {sd} ({tb:.0f} s), its "
-                      "witnesses re-checked:")
+                cross[name] = c.to_dict()
+                built = f" ({tb:.0f} s)" if tb else ""
+                print(f"border cells solved by the build {name}{built}, its witnesses "
+                      "re-checked:")
                 for r in (c.manipulation, c.observation):
                     union[r.name].update(map(tuple, r.found_cells))
+                    nb[r.name] = r.sampled
                     print(f"  {r.describe()}", flush=True)
                     print(f"    {r.describe_quality()}")
                 print(f"  R_o per radius [border, solved]: {c.observation.per_layer}")
                 print(f"  off the border ring, also solved: R_m {c.manipulation.beyond}, "
                       f"R_o {c.observation.beyond} cells")
-        nb = {"R_m": c.manipulation.sampled, "R_o": c.observation.sampled}
+        n_builds = len(others)
         for k in ("R_m", "R_o"):
-            print(f"  union of the {len(a.cross_seeds)} builds, {k}: {len(union[k])}/{nb[k]} "
+            print(f"  union of the {n_builds} builds, {k}: {len(union[k])}/{nb[k]} "
                   f"border cells = {100 * len(union[k]) / max(nb[k], 1):.2f} %")
         cross["union"] = {k: int(len(v)) for k, v in union.items()}
+        if a.sensitivity > 0:
+            import numpy as np
+
+            rng = np.random.default_rng(a.seed + 77)
+            co = sorted(union["R_o"])
+            co = [co[i] for i in sorted(rng.choice(len(co), size=min(a.sensitivity, len(co)),
+                                                   replace=False))]
+            sens = V.search_cells(m, sorted(union["R_m"]), co, a.restarts, a.seed,
+                                  _checker=ck)
+            print(f"restart search ({a.restarts} restarts) on the cells the other builds "
+                  "solved (its sensitivity on the builder's real misses):")
+            for r in (sens.manipulation, sens.observation):
+                share = len(union[r.name]) / max(nb[r.name], 1)
+                s_ = r.found / max(r.sampled, 1)
+                print(f"  {r.name}: found {r.found}/{r.sampled} = {100 * s_:.0f} % "
+                      f"[{r.seconds:.0f} s]; union share x sensitivity = "
+                      f"{100 * share * s_:.2f} % of the border", flush=True)
     total = time.perf_counter() - t0
     print(f"total {total:.1f} s")
 
@@ -133,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             "map": str(path), "created_utc": m.created_utc, "robot_sha256": m.robot_sha256,
             "witnesses": wr.to_dict(), "false_negatives": fn.to_dict(),
             "search_power": None if pw is None else pw.to_dict(), "cross_builds": cross,
+            "sensitivity": None if sens is None else sens.to_dict(),
             "seconds_total": total,
         }, indent=2, default=float))
     return 0 if wr.ok else 1

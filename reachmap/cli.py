@@ -184,9 +184,17 @@ def _summary(m) -> dict:
         "grid": {"nx": len(mm.x), "ny": len(mm.y), "resolution": mm.resolution,
                  "x": [float(mm.x[0]), float(mm.x[-1])], "y": [float(mm.y[0]), float(mm.y[-1])]},
         "area_m": mm.area(), "observation": rows, "collision_checked": m.collision_checked,
+        "collision_contacts": _contacts_on(m),
         "created_utc": m.created_utc, "reachmap_version": m.reachmap_version,
         "schema_version": m.schema_version, "build": m.extra,
     }
+
+
+def _contacts_on(m) -> bool:
+    """Whether the map says its collision checks ran with coal's contacts on
+    (``config_json.collision_model.contacts``; maps built before that fix lack the key)."""
+    cm = m.config.get("collision_model") if isinstance(m.config, dict) else None
+    return isinstance(cm, dict) and cm.get("contacts") is True
 
 
 def _print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
@@ -202,7 +210,14 @@ def _print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
     print(f"grid {g['nx']} x {g['ny']} cells of {100 * g['resolution']:.1f} cm, "
           f"x [{g['x'][0]:.2f}, {g['x'][1]:.2f}] m, y [{g['y'][0]:.2f}, {g['y'][1]:.2f}] m "
           "(body ground frame B)")
-    print(f"collision checking: {'on' if s['collision_checked'] else 'OFF'}")
+    if not s["collision_checked"]:
+        print("collision checking: OFF")
+    elif s["collision_contacts"]:
+        print("collision checking: on (coal, contacts on)")
+    else:
+        print("collision checking: on, but with coal's contacts off (a map built before "
+              "reachmap's fix, which missed deep torch-leg penetrations): some witnesses may "
+              "collide; re-check with `reachmap validate` or rebuild")
     print(f"R_m (EPMC) feasible area: {s['area_m']:.3f} m^2")
     print("   r [m]   R_o area [m^2]   R_o∩R_m [m^2]   problem type")
     for row in s["observation"]:

@@ -106,7 +106,8 @@ class RobotModel:
         Batches of at least ``_POOL_MIN`` configurations go to
         ``pin.computeCollisionsInParallel`` over a ``pin.GeometryPool`` (one
         GeometryData per thread, numba's thread count); smaller ones to
-        ``pin.computeCollisions`` configuration by configuration (about 15 us each). Every
+        ``pin.computeCollisions`` configuration by configuration (tens of us each: 68 us
+        near contact on a slow machine, contacts on). Every
         GeometryData has its requests set by :func:`robust_requests` (no GJK warm start,
         contacts on): with coal's defaults, real collisions were missed (1 in 30,000 with
         the warm start; deep torch-leg penetrations without contacts). Both paths give the

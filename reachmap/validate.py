@@ -72,10 +72,12 @@ __all__ = [
     "WitnessFailure",
     "WitnessReport",
     "add_subparsers",
+    "cross_check_border",
     "estimate_false_negatives",
     "estimate_search_power",
     "find_witness",
     "recheck_witnesses",
+    "search_cells",
     "wilson_interval",
 ]
 
@@ -1228,6 +1230,59 @@ def estimate_search_power(m: ReachMap, samples: int = 100, seed: int = 0,
 
     return _run_search(m, ck, cm, co, (len(bm), sum(len(c) for c in layers)), samples, seed,
                        restarts, coll, rng, seeds_of=seeds_of)
+
+
+def _cell_array(cells: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """``cells`` as an (n, len(shape)) int64 array of indices inside ``shape``."""
+    from .errors import InputError
+
+    d = len(shape)
+    try:
+        a = np.asarray(cells, dtype=float)
+        a = a.reshape(-1, d) if a.size else np.zeros((0, d))
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name} must be a list of {d}-index cells, got {cells!r:.60}"
+                         ) from err
+    if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
+        raise InputError(f"{name} must hold integer grid indices")
+    a = a.astype(np.int64)
+    bad = np.any((a < 0) | (a >= np.array(shape)), axis=1)
+    if bad.any():
+        raise InputError(f"{name}: cell {tuple(int(v) for v in a[bad][0])} is outside the "
+                         f"grid of shape {shape}")
+    return a
+
+
+def search_cells(m: ReachMap, cells_m: Sequence, cells_o: Sequence, restarts: int = 16,
+                 seed: int = 0, *, collisions: bool | None = None,
+                 _checker: _Checker | None = None) -> FNReport:
+    """Run the independent search of :func:`estimate_false_negatives` on given cells.
+
+    Given the cells another build solved and ``m`` lacks
+    (``cross_check_border(m, other).found_cells``: cells known to be feasible),
+    ``found / sampled`` is the search's *sensitivity on the builder's real misses*: how
+    much of the builder's false-negative rate a restart search of this size can see.
+    Unlike :func:`estimate_search_power` (hidden cells with typical margins), these
+    cells are the thin ones the builder missed. Each cell is seeded, as in the
+    estimator, by the feasible neighbours of ``m``.
+
+    Args:
+        m: the map.
+        cells_m: R_m cells (i, j), shape (n, 2).
+        cells_o: R_o cells (k, i, j), shape (n, 3).
+        restarts: starts per cell (>= 1).
+        seed: random seed of the starts.
+
+    Raises:
+        InputError: a cell is not a grid index of ``m``, or ``restarts`` < 1.
+    """
+    _check_counts(1, restarts)
+    cm = _cell_array(cells_m, m.manipulation.feasible.shape, "R_m cells")
+    co = _cell_array(cells_o, m.observation.feasible.shape, "R_o cells")
+    ck = _checker or _Checker(m)
+    coll = m.collision_checked if collisions is None else bool(collisions)
+    return _run_search(m, ck, cm, co, (len(cm), len(co)), max(len(cm), len(co)), seed,
+                       restarts, coll, np.random.default_rng(seed))
 
 
 def find_witness(m: ReachMap, which: str, cell: Sequence[int], restarts: int = 16,

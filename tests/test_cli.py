@@ -71,11 +71,27 @@ def test_info_and_classify(small_map_file, capsys):
     assert code == 0 and "R_m (EPMC) feasible area" in out and "II" in out
     assert "symmetric about the x-z plane of B: yes (joint signs -1 +1 +1 +1 -1 -1; " \
         "mirror pass used)" in out
+    assert "collision checking: on (coal, contacts on)" in out
     code, out, err = _run(["info", str(small_map_file), "--json"], capsys)
     s = json.loads(out)
-    assert s["robot"] == "spot_z1" and s["area_m"] > 0
+    assert s["robot"] == "spot_z1" and s["area_m"] > 0 and s["collision_contacts"] is True
     code, out, err = _run(["classify", str(small_map_file), "--r", "0.25", "--json"], capsys)
     assert code == 0 and json.loads(out)["type"] == "II"
+
+
+def test_info_flags_a_map_checked_with_contacts_off(small_map, tmp_path, capsys):
+    """A map without ``collision_model.contacts`` (built before the coal contacts fix)."""
+    import dataclasses
+
+    from reachmap.mapio import save_map
+
+    cfg = json.loads(json.dumps(small_map.config))
+    del cfg["collision_model"]["contacts"]
+    p = save_map(dataclasses.replace(small_map, config=cfg), tmp_path / "old.h5")
+    code, out, err = _run(["info", str(p)], capsys)
+    assert code == 0 and "contacts off" in out and "reachmap validate" in out
+    code, out, err = _run(["info", str(p), "--json"], capsys)
+    assert json.loads(out)["collision_contacts"] is False
 
 
 def test_classify_radius_outside_map(small_map_file, capsys):

@@ -479,3 +479,39 @@ def test_validate_cli_against(clean_map_file, capsys):
     assert f"border cells solved by {clean_map_file}" in out
     assert re.search(r"R_o: 0/\d+ border cells = 0\.00 %", out)
     assert "R_o: no cell found" in out
+
+
+def test_search_cells_searches_exactly_the_given_cells(clean_map, rng):
+    """Removed inner-border cells (known feasible) are searched and most are found, each
+    with a configuration; an unreachable grid corner is searched and nothing is found."""
+    im = np.argwhere(V._inner_border(clean_map.manipulation.feasible))
+    io = [(k, *c) for k, f in enumerate(clean_map.observation.feasible)
+          for c in np.argwhere(V._inner_border(f))]
+    cm = [tuple(int(v) for v in c) for c in im[rng.choice(len(im), 6, replace=False)]]
+    co = [tuple(int(v) for v in io[i]) for i in rng.choice(len(io), 6, replace=False)]
+    holed = _without(clean_map, cm, co)
+    rep = V.search_cells(holed, cm, co, restarts=8, seed=0)
+    for res, cells in ((rep.manipulation, cm), (rep.observation, co)):
+        assert res.sampled == 6 and res.candidates == 6
+        assert sorted(res.sampled_cells) == sorted(cells)
+        assert set(res.found_cells) <= set(cells)
+        assert res.found >= 3, res.describe()  # the search power is 75-90 %, not 100 %
+    corner = V.search_cells(clean_map, [(0, 0)], [(0, 0, 0)], restarts=4, seed=0)
+    assert corner.manipulation.sampled == 1 and corner.observation.sampled == 1
+    assert corner.manipulation.found == 0 and corner.observation.found == 0
+
+
+def test_search_cells_bad_input(clean_map):
+    from reachmap.errors import InputError
+
+    nx, ny = clean_map.manipulation.feasible.shape
+    with pytest.raises(InputError, match="outside the grid"):
+        V.search_cells(clean_map, [(nx, 0)], [])
+    with pytest.raises(InputError, match="outside the grid"):
+        V.search_cells(clean_map, [], [(len(clean_map.observation.r), 0, 0)])
+    with pytest.raises(InputError, match="integer grid indices"):
+        V.search_cells(clean_map, [(0.5, 1)], [])
+    with pytest.raises(InputError, match="3-index cells"):
+        V.search_cells(clean_map, [], [(0, 1)])
+    with pytest.raises(InputError, match="restarts"):
+        V.search_cells(clean_map, [(0, 0)], [], restarts=0)
