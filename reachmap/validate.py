@@ -1239,10 +1239,13 @@ def _cell_array(cells: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     d = len(shape)
     try:
         a = np.asarray(cells, dtype=float)
-        a = a.reshape(-1, d) if a.size else np.zeros((0, d))
     except (TypeError, ValueError) as err:
         raise InputError(f"{name} must be a list of {d}-index cells, got {cells!r:.60}"
                          ) from err
+    if a.size == 0:
+        return np.zeros((0, d), np.int64)
+    if a.ndim != 2 or a.shape[1] != d:
+        raise InputError(f"{name} must be a list of {d}-index cells, got shape {a.shape}")
     if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
         raise InputError(f"{name} must hold integer grid indices")
     a = a.astype(np.int64)

@@ -513,5 +513,7 @@ def test_search_cells_bad_input(clean_map):
         V.search_cells(clean_map, [(0.5, 1)], [])
     with pytest.raises(InputError, match="3-index cells"):
         V.search_cells(clean_map, [], [(0, 1)])
+    with pytest.raises(InputError, match="3-index cells"):  # 3 pairs are not 2 cells
+        V.search_cells(clean_map, [], [(0, 1), (0, 2), (0, 3)])
     with pytest.raises(InputError, match="restarts"):
         V.search_cells(clean_map, [(0, 0)], [], restarts=0)
