@@ -11,7 +11,7 @@ Usage::
 
     python benchmarks/validate_default.py [--map maps/spot_z1.h5] [--samples 400]
         [--seed 0] [--restarts 16] [--power 100] [--cross-seeds 1 2]
-        [--against OTHER.h5 ...] [--sensitivity 120] [--json-out FILE]
+        [--against OTHER.h5 ...] [--sensitivity 120] [--no-witnesses] [--json-out FILE]
 
 ``--cross-seeds`` also builds the same robot with other build seeds (``cli.py build
 --seed N``, into a temporary folder, about 2 minutes each) and counts the border cells of
@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensitivity", type=int, default=0,
                     help="run the restart search on this many of the R_o cells (and all "
                          "R_m cells) that the other builds solved")
+    ap.add_argument("--no-witnesses", action="store_true",
+                    help="skip the witness re-check (e.g. when only the cross-check or "
+                         "the sensitivity is wanted)")
     ap.add_argument("--json-out", help="also write every figure to this JSON file")
     a = ap.parse_args(argv)
 
@@ -84,17 +87,19 @@ def main(argv: list[str] | None = None) -> int:
           f"{b.get('n_samples')} forward samples (loaded in {t_load:.1f} s)", flush=True)
 
     ck = V._Checker(m)
-    wr = V.recheck_witnesses(m, dense_ring=512)
-    for s in (wr.manipulation, wr.observation):
-        print(f"witnesses {s.name}: {s.passed}/{s.checked} pass"
-              + (f", FAILED {s.failed} {s.failed_by_check}" if s.failed else "")
-              + f"; worst margins {V._fmt_worst(s)}", flush=True)
-    print(f"dense occlusion (512 boundary samples, not a failure): "
-          f"{wr.observation.occluded_dense}/{wr.observation.passed} R_o views hidden")
-    print(f"provenance problems: {wr.provenance or 'none'}; re-check {wr.seconds:.1f} s",
-          flush=True)
-    for f in (wr.manipulation.failures + wr.observation.failures)[:10]:
-        print(f"  FAIL {f.describe()}")
+    wr = None
+    if not a.no_witnesses:
+        wr = V.recheck_witnesses(m, dense_ring=512)
+        for s in (wr.manipulation, wr.observation):
+            print(f"witnesses {s.name}: {s.passed}/{s.checked} pass"
+                  + (f", FAILED {s.failed} {s.failed_by_check}" if s.failed else "")
+                  + f"; worst margins {V._fmt_worst(s)}", flush=True)
+        print(f"dense occlusion (512 boundary samples, not a failure): "
+              f"{wr.observation.occluded_dense}/{wr.observation.passed} R_o views hidden")
+        print(f"provenance problems: {wr.provenance or 'none'}; re-check "
+              f"{wr.seconds:.1f} s", flush=True)
+        for f in (wr.manipulation.failures + wr.observation.failures)[:10]:
+            print(f"  FAIL {f.describe()}")
 
     fn = V.estimate_false_negatives(m, a.samples, a.seed, a.restarts, _checker=ck)
     print(f"false negatives ({a.restarts} restarts, seed {a.seed}):")
@@ -165,12 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.json_out:
         Path(a.json_out).write_text(json.dumps({
             "map": str(path), "created_utc": m.created_utc, "robot_sha256": m.robot_sha256,
-            "witnesses": wr.to_dict(), "false_negatives": fn.to_dict(),
+            "witnesses": None if wr is None else wr.to_dict(), "false_negatives": fn.to_dict(),
             "search_power": None if pw is None else pw.to_dict(), "cross_builds": cross,
             "sensitivity": None if sens is None else sens.to_dict(),
             "seconds_total": total,
         }, indent=2, default=float))
-    return 0 if wr.ok else 1
+    return 0 if wr is None or wr.ok else 1
 
 
 if __name__ == "__main__":

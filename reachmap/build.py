@@ -116,6 +116,13 @@ class BuildConfig:
     clear_seeds_m: int = 4  # ... from its best this many colliding solutions
     margin: float = 0.15  # grid margin around the sampled reach [m]
     pointat_iters: int = 60  # Levenberg-Marquardt iterations for EPMC
+    cone_m: bool = True  # R_m frontier: solve with the aim direction free inside the
+    #                       pointing cone (ik._pointcone_one) instead of at the MPOI
+    closure_cone_m: bool = True  # R_m closures: the same, instead of aiming at the MPOI
+    #                              and at 8 points beside it
+    cone_margins_m: tuple[float, float] = (0.25, 0.02)  # ... solved twice: once keeping
+    #        these fractions of the band's and cone's half-widths and of the joints'
+    #        half-ranges free (first, if it can), once in the full bounds
     view_iters: int = 10  # ascent iterations for NSV
     view_good: float = 0.05  # stop the NSV ascent at this quality
     occlusion_ring: int = 128  # body-occlusion test: samples on the TROI boundary circle
@@ -146,7 +153,9 @@ class BuildConfig:
     #                      the mirrored witness, then grow and close the layer again
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        """The parameters as JSON values (tuples as lists, so that a dict read back from
+        JSON compares equal, as the checkpoints' resume test does)."""
+        d = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
         d["grid"] = self.grid.to_dict()
         return d
 
@@ -849,15 +858,28 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         return np.stack([x[cells[:, 0]], y[cells[:, 1]], np.full(len(cells), r)], 1)
 
     def solve_m(cells: np.ndarray, seeds: np.ndarray, iters: int = cfg.pointat_iters,
-                aim: bool = False, early: int = 0) -> IKResult:
+                aim: bool = False, early: int = 0, cone: bool = cfg.cone_m) -> IKResult:
         """EPMC batch solver; with ``early`` > 0 the first ``early`` seeds of every cell
-        are also solved stopping at the first valid iterate."""
+        are also solved stopping at the first valid iterate. With ``cone`` the aim
+        direction is solved for inside the pointing cone, not aimed at the MPOI (or the
+        aim offsets)."""
         tg = mpoi(cells)
         aims = None
         if aim:  # cycle the aim offsets over the seeds of each cell
             k = np.arange(seeds.shape[1]) % len(aim_off)
             aims = tg[:, None, :] + aim_off[k][None, :, :]
-        res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, aims=aims)
+        if cone:
+            # the cone's solver stops at the first point of the cone it reaches, often its
+            # edge: each seed is solved once keeping margins (robust witnesses, which win
+            # the quality ranking where they are valid and free) and once without
+            res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True,
+                                      cone_margins=cfg.cone_margins_m)
+            ev = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True)
+            res = IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
+                (res.q, res.ok, res.quality, res.aux),
+                (ev.q, ev.ok, ev.quality, ev.aux), strict=True)))
+        else:
+            res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, aims=aims)
         if early > 0 and cfg.closure_stop_m > 0:
             # near the body the converged solution often collides where the seed (a
             # witness nearby, or a perturbed copy) did not: also offer the first valid
@@ -915,7 +937,8 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             # then the pool; a collision retry's are all local
             n_pool = len(pool_m) if sd.shape[1] == cfg.max_seeds + cfg.closure_perturb_m + len(
                 pool_m) else 0
-            return solve_m(c, sd, cfg.closure_iters_m, aim=True, early=sd.shape[1] - n_pool)
+            return solve_m(c, sd, cfg.closure_iters_m, aim=True, early=sd.shape[1] - n_pool,
+                           cone=cfg.closure_cone_m)
 
         fl.close(strong_m, pool_m,
                  lambda n: report("R_m", 0, f"{n} cells (closure)"))

@@ -5,7 +5,11 @@
 * tool pointing (:func:`solve_pointat_batch`, for EPMC): the point at distance d along the
   tool axis from the tip must be the target, d free in [eps_min, eps_max]; DLS on the
   3-D error in (q, d) with a null-space pull towards mid-range joints, optionally stopped
-  at the first iterate that already satisfies EPMC with a given quality;
+  at the first iterate that already satisfies EPMC with a given quality; or
+  (``cone=True``, what the map builder uses) the point at distance d along a direction
+  inside the pointing cone, DLS in (q, d, cone angles) with every bound (joint limits,
+  band, cone edge) held by clamping and an active set, so solutions at several bounds
+  at once are reachable;
 * camera view (:func:`solve_view_batch`, for NSV): gradient ascent of a soft minimum of the
   normalised NSV margins (coverage margin / r, (area ratio - delta) / delta) plus a small
   multiple of the joint-limit margin, from each seed; where it fails, optionally a max-min
@@ -317,6 +321,200 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
             _pointat_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
                          support, lower, upper, fj, fR, fp, tax, aims[i, j], eps_min, eps_max,
                          max_iter, tol, lam, k_null, targets[i], tol_rad, stop, qtmp)
+            qout[i, j, :] = qtmp
+            _pointat_verdict(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
+                             upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
+                             oR, op, R, p, av, ok[i], quality[i], aux[i], j)
+
+
+@nb.njit(cache=True)
+def _cone_point(q, d, th, ph, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR, fp,
+                tax, b1, b2, target, oR, op, R, tip, a, u, v, w, pt, e):
+    """FK of q, the tool frame's axis a, cone directions u, v (3,) and the aim direction
+    w = cos(th) a + sin(th) (cos(ph) u + sin(ph) v), the point pt = tip + d w and the
+    residual e = target - pt (all in B); returns |e| [m]."""
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, tip)
+    _mv3(R, tax, a)
+    _mv3(R, b1, u)
+    _mv3(R, b2, v)
+    c, s, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
+    err = 0.0
+    for r in range(3):
+        w[r] = c * a[r] + s * (cp * u[r] + sp * v[r])
+        pt[r] = tip[r] + d * w[r]
+        e[r] = target[r] - pt[r]
+        err += e[r] * e[r]
+    return math.sqrt(err)
+
+
+@nb.njit(cache=True)
+def _cone_lm(q, x, lower, upper, lo3, hi3, parent, rot, pos, axis, jtype, base_rot, base_pos,
+             support, fj, fR, fp, tax, b1, b2, target, max_iter, tol, lam):
+    """Levenberg-Marquardt for 'tip + d w = target' over (q, x = (d, th, ph)) from (q, x),
+    every variable clamped to [lower, upper] (joints) and [lo3, hi3] (d, th, ph); a
+    variable at a bound whose steepest-descent direction points outward is frozen for the
+    step. The step is the damped minimum-norm step of the 3-row problem (damping halved
+    after an accepted step, quadrupled after a rejected one). Leaves the best iterate in
+    q, x; returns its residual [m]."""
+    nj = q.shape[0]
+    nv = nj + 3
+    _clamp(q, lower, upper)
+    for k in range(3):
+        x[k] = min(max(x[k], lo3[k]), hi3[k])
+    oR = np.empty((nj, 3, 3))
+    op = np.empty((nj, 3))
+    R = np.empty((3, 3))
+    J = np.empty((6, nj))
+    Ja = np.empty((3, nv))
+    A = np.empty((3, 3))
+    tip = np.empty(3)
+    a = np.empty(3)
+    u = np.empty(3)
+    v = np.empty(3)
+    w = np.empty(3)
+    pt = np.empty(3)
+    e = np.empty(3)
+    xt = np.empty(3)
+    qt = np.empty(nj)
+    err = _cone_point(q, x[0], x[1], x[2], parent, rot, pos, axis, jtype, base_rot, base_pos,
+                      fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v, w, pt, e)
+    mu = lam
+    for _ in range(max_iter):
+        if err < tol:
+            break
+        _point_jacobian(oR, op, axis, jtype, support, fj, pt, J)
+        c, s, cp, sp = math.cos(x[1]), math.sin(x[1]), math.cos(x[2]), math.sin(x[2])
+        for r in range(3):
+            for k in range(nj):
+                Ja[r, k] = J[r, k]
+            Ja[r, nj] = w[r]
+            Ja[r, nj + 1] = x[0] * (-s * a[r] + c * (cp * u[r] + sp * v[r]))
+            Ja[r, nj + 2] = x[0] * s * (-sp * u[r] + cp * v[r])
+        for k in range(nv):
+            g = Ja[0, k] * e[0] + Ja[1, k] * e[1] + Ja[2, k] * e[2]
+            if k < nj:
+                at_lo, at_hi = q[k] <= lower[k], q[k] >= upper[k]
+            else:
+                at_lo, at_hi = x[k - nj] <= lo3[k - nj], x[k - nj] >= hi3[k - nj]
+            if (at_lo and g < 0.0) or (at_hi and g > 0.0):
+                for r in range(3):
+                    Ja[r, k] = 0.0
+        for r in range(3):
+            for cc in range(3):
+                acc = 0.0
+                for k in range(nv):
+                    acc += Ja[r, k] * Ja[cc, k]
+                A[r, cc] = acc + (mu * mu if r == cc else 0.0)
+        y = _solve3(A, e)
+        for k in range(nv):
+            step = Ja[0, k] * y[0] + Ja[1, k] * y[1] + Ja[2, k] * y[2]
+            if k < nj:
+                qt[k] = q[k] + step
+            else:
+                xt[k - nj] = min(max(x[k - nj] + step, lo3[k - nj]), hi3[k - nj])
+        _clamp(qt, lower, upper)
+        err2 = _cone_point(qt, xt[0], xt[1], xt[2], parent, rot, pos, axis, jtype, base_rot,
+                           base_pos, fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v,
+                           w, pt, e)
+        if err2 < err:
+            q[:] = qt
+            x[:] = xt
+            err = err2
+            mu = max(mu * 0.5, 1e-6)
+        else:
+            mu *= 4.0
+            if mu > 10.0:
+                break
+            # restore the current iterate's frames and residual for the next Jacobian
+            _cone_point(q, x[0], x[1], x[2], parent, rot, pos, axis, jtype, base_rot,
+                        base_pos, fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v,
+                        w, pt, e)
+    return err
+
+
+@nb.njit(cache=True)
+def _pointcone_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, support, lower, upper,
+                   fj, fR, fp, tax, b1, b2, target, dmin, dmax, th_max, inner, jl_inner,
+                   max_iter, tol, lam, qout):
+    """EPMC by :func:`_cone_lm`: the aim direction w is free inside the pointing cone
+    (angle th <= th_max [rad] from the tool axis, about it by ph), d in [dmin, dmax] [m],
+    joints in their limits, so solutions with joints at a limit, the distance at the
+    band's end and the axis at the cone's edge together are reachable.
+
+    The solver stops at the first point of the bounds it reaches, often at the cone's
+    edge. With ``inner`` or ``jl_inner`` > 0 a first pass runs inside shrunk bounds (band
+    and cone shrunk by the fraction ``inner`` of their half-widths, joints kept
+    ``jl_inner`` of their half-ranges off their limits), which gives a witness with those
+    margins wherever one is near; only if it fails, a second from its end point inside
+    the full bounds. The start (d, th, ph) is the seed's own:
+    the distance and direction of the target from its tip. Writes the best iterate to
+    qout; returns its residual [m].
+    """
+    nj = q0.shape[0]
+    q = q0.copy()
+    _clamp(q, lower, upper)
+    oR = np.empty((nj, 3, 3))
+    op = np.empty((nj, 3))
+    R = np.empty((3, 3))
+    tip = np.empty(3)
+    a = np.empty(3)
+    u = np.empty(3)
+    v = np.empty(3)
+    x = np.empty(3)  # (d, th, ph)
+    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
+    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, tip)
+    _mv3(R, tax, a)
+    _mv3(R, b1, u)
+    _mv3(R, b2, v)
+    dx = target - tip
+    dist = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+    ca = (dx[0] * a[0] + dx[1] * a[1] + dx[2] * a[2]) / max(dist, 1e-12)
+    x[0] = dist
+    x[1] = math.acos(min(max(ca, -1.0), 1.0))
+    x[2] = math.atan2(dx[0] * v[0] + dx[1] * v[1] + dx[2] * v[2],
+                      dx[0] * u[0] + dx[1] * u[1] + dx[2] * u[2])
+    half = 0.5 * (dmax - dmin)
+    lo3 = np.array([dmin + inner * half, 0.0, -np.inf])
+    hi3 = np.array([dmax - inner * half, (1.0 - inner) * th_max, np.inf])
+    lo_in = lower + jl_inner * 0.5 * (upper - lower)
+    hi_in = upper - jl_inner * 0.5 * (upper - lower)
+    err = np.inf
+    if inner > 0.0 or jl_inner > 0.0:
+        err = _cone_lm(q, x, lo_in, hi_in, lo3, hi3, parent, rot, pos, axis, jtype, base_rot,
+                       base_pos, support, fj, fR, fp, tax, b1, b2, target, max_iter, tol, lam)
+    if err >= tol:
+        lo3[0], hi3[0], hi3[1] = dmin, dmax, th_max
+        err = _cone_lm(q, x, lower, upper, lo3, hi3, parent, rot, pos, axis, jtype, base_rot,
+                       base_pos, support, fj, fR, fp, tax, b1, b2, target, max_iter, tol, lam)
+    qout[:] = q
+    return err
+
+
+@nb.njit(cache=True, parallel=True)
+def _pointcone_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, base_pos, support,
+                     lower, upper, fj, fR, fp, tax, b1, b2, eps_min, eps_max, tol_rad, dmin,
+                     dmax, th_max, inner, jl_inner, max_iter, tol, lam, qout, ok, quality,
+                     aux):
+    n, s, nj = seeds.shape
+    for i in nb.prange(n):
+        qtmp = np.empty(nj)
+        av = np.empty(3)
+        oR = np.empty((nj, 3, 3))
+        op = np.empty((nj, 3))
+        R = np.empty((3, 3))
+        p = np.empty(3)
+        for j in range(s):
+            ok[i, j] = False
+            quality[i, j] = -np.inf
+            if np.isnan(seeds[i, j, 0]):
+                qout[i, j, :] = np.nan
+                aux[i, j, 0] = np.nan
+                aux[i, j, 1] = np.nan
+                continue
+            _pointcone_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
+                           support, lower, upper, fj, fR, fp, tax, b1, b2, targets[i], dmin,
+                           dmax, th_max, inner, jl_inner, max_iter, tol, lam, qtmp)
             qout[i, j, :] = qtmp
             _pointat_verdict(qtmp, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
                              upper, fj, fR, fp, tax, targets[i], eps_min, eps_max, tol_rad,
@@ -1241,7 +1439,8 @@ def _alloc(n: int, s: int, nq: int):
 def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarray, *,
                         max_iter: int = 60, tol: float = 1e-4, lam: float = 1e-3,
                         k_null: float = 0.01, aims: np.ndarray | None = None,
-                        stop: float = 0.0) -> IKResult:
+                        stop: float = 0.0, cone: bool = False,
+                        cone_margins: tuple[float, float] = (0.0, 0.0)) -> IKResult:
     """EPMC IK: tool tip at distance d in [eps_min, eps_max] from the target, axis through it.
 
     Args:
@@ -1252,9 +1451,19 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
             few mm beside the MPOI uses the pointing tolerance to reach a little further.
         stop: if > 0, end each solve at the first iterate (the seed included) whose EPMC
             quality (min of the band and pointing margins, each in [0, 1]) reaches it.
+        cone: solve for the aim direction as well (:func:`_pointcone_one`): the target
+            must lie on a ray from the tip inside the pointing cone, at a distance in the
+            band, so a solution may sit at the cone's edge, the band's end and joint
+            limits together (``max_iter`` iterations per pass, residual 1e-7 m;
+            ``tol``, ``lam``, ``k_null``, ``aims`` and ``stop`` do not apply).
+        cone_margins: with ``cone``, (fraction of the band's and the cone's half-widths,
+            fraction of every joint's half-range) that a first pass keeps free; the full
+            bounds are used from where it ends only if it fails (:func:`_pointcone_one`).
     """
     t = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, t.shape[0])
+    if cone:
+        return _solve_pointcone(robot, t, s, max_iter, cone_margins)
     if aims is None:
         a = np.ascontiguousarray(np.broadcast_to(t[:, None, :], (s.shape[0], s.shape[1], 3)))
     else:
@@ -1268,6 +1477,33 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
                    robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min, task.eps_max,
                    math.radians(task.pointing_tol_deg), max_iter, tol, lam, k_null,
                    float(stop), q, ok, qual, aux)
+    return IKResult(q, ok, qual, aux)
+
+
+def _cone_basis(tax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) completing the tool axis ``tax`` to an orthonormal basis."""
+    e = np.eye(3)[int(np.argmin(np.abs(tax)))]
+    b1 = np.cross(tax, e)
+    b1 /= np.linalg.norm(b1)
+    return b1, np.cross(tax, b1)
+
+
+def _solve_pointcone(robot: RobotModel, t: np.ndarray, s: np.ndarray, max_iter: int,
+                     margins: tuple[float, float]) -> IKResult:
+    task = robot.config.task
+    tol_rad = math.radians(task.pointing_tol_deg)
+    # bounds a hair inside the constraint, so a converged solution (residual 1e-7 m, an
+    # angle error below 2e-6 rad at 5 cm) passes the exact verdict
+    dmin, dmax = task.eps_min + 1e-5, task.eps_max - 1e-5
+    tax = np.ascontiguousarray(robot.tool_axis, dtype=np.float64)
+    b1, b2 = _cone_basis(tax)
+    inner, jl_inner = (float(v) for v in margins)
+    q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
+    ch = robot.chain
+    _pointcone_batch(s, t, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
+                     robot.tool.rot, robot.tool.pos, tax, b1, b2, task.eps_min, task.eps_max,
+                     tol_rad, dmin, dmax, tol_rad * (1.0 - 1e-4), inner, jl_inner, max_iter,
+                     1e-7, 1e-3, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 

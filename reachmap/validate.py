@@ -271,6 +271,8 @@ class FNMapResult:
     def describe(self, what: str = "border cells") -> str:
         """One line: found / sampled, rate and interval in percent."""
         if not self.sampled:
+            if self.candidates:
+                return f"{self.name}: none of the {self.candidates} {what} searched"
             return f"{self.name}: no {what} to sample"
         lo, hi = self.ci95
         return (f"{self.name}: {self.found}/{self.sampled} {what} = {100 * self.rate:.2f} % "

@@ -240,7 +240,10 @@ def test_thresholds_come_from_the_maps_own_toml_and_are_sharp(small_map, spot):
     want_a = {c for c, x in zip(cells, ang, strict=True) if x > tol}
     want_r = {c for c, x in zip(ocells, ratio, strict=True) if x < delta}
     assert len(want_d) >= 2 and len(want_a) >= 1 and len(want_r) >= 2
-    assert len(want_d) < 5 and len(want_a) < 5 and len(want_r) < 5  # sharp, not wholesale
+    # sharp, not wholesale (witnesses the EPMC solver left at the band's end or the cone's
+    # edge share one distance or angle, so those thresholds may fail a few at once)
+    assert len(want_d) < 0.1 * len(cells) and len(want_a) < 0.1 * len(cells)
+    assert len(want_r) < 5
     assert {c for (mp, c), ch in got.items() if "epmc_distance" in ch} == want_d
     assert {c for (mp, c), ch in got.items() if "epmc_pointing" in ch} == want_a
     assert {c for (mp, c), ch in got.items() if mp == "R_o"} == want_r
@@ -517,3 +520,11 @@ def test_search_cells_bad_input(clean_map):
         V.search_cells(clean_map, [], [(0, 1), (0, 2), (0, 3)])
     with pytest.raises(InputError, match="restarts"):
         V.search_cells(clean_map, [(0, 0)], [], restarts=0)
+
+
+def test_describe_tells_an_empty_border_from_an_unsearched_one():
+    assert "no border cells" in V.FNMapResult("R_m").describe()
+    assert "none of the 775 border cells searched" in V.FNMapResult(
+        "R_m", candidates=775).describe()
+    assert "1/4 border cells = 25.00 %" in V.FNMapResult(
+        "R_m", candidates=9, sampled=4, found=1).describe()
