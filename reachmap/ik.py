@@ -1463,7 +1463,10 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
     t = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 3))
     s = _seeds(robot, seeds, t.shape[0])
     if cone:
-        return _solve_pointcone(robot, t, s, max_iter, cone_margins)
+        cm = tuple(float(v) for v in cone_margins)
+        if len(cm) != 2 or not all(0.0 <= v < 1.0 for v in cm):
+            raise ValueError(f"cone_margins must be two fractions in [0, 1), got {cone_margins}")
+        return _solve_pointcone(robot, t, s, max_iter, cm)
     if aims is None:
         a = np.ascontiguousarray(np.broadcast_to(t[:, None, :], (s.shape[0], s.shape[1], 3)))
     else:

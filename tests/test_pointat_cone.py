@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from reachmap.ik import solve_pointat_batch
 
@@ -114,3 +115,10 @@ def test_the_cone_reaches_targets_the_exact_point_at_cannot(spot, rng):
     c, p = cone.ok.any(axis=1), plain.ok.any(axis=1)
     assert c.sum() > p.sum()
     assert (p & ~c).sum() <= 0.02 * n
+
+
+@pytest.mark.parametrize("bad", [(1.0, 0.0), (0.25, -0.1), (0.25,), (0.1, 0.1, 0.1)])
+def test_cone_margins_outside_zero_one_are_refused(spot, bad):
+    tg = np.array([[0.5, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="cone_margins"):
+        solve_pointat_batch(spot, tg, spot.q_reference()[None], cone=True, cone_margins=bad)
