@@ -179,6 +179,13 @@ def _ratio_batch(T, pts, r, fx, fy, cx, cy, w, h):
     return out
 
 
+def _cat_results(*results: IKResult) -> IKResult:
+    """Batch results for the same targets side by side: their seeds' solutions joined
+    along the seed axis, (n, s1 + s2 + ..., ...)."""
+    return IKResult(*(np.concatenate(parts, axis=1) for parts in zip(
+        *((r.q, r.ok, r.quality, r.aux) for r in results), strict=True)))
+
+
 def _grid_axis(lo: float, hi: float, res: float) -> np.ndarray:
     i0, i1 = math.floor(lo / res), math.ceil(hi / res)
     return np.round(np.arange(i0, i1 + 1) * res, 9)
@@ -875,9 +882,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True,
                                       cone_margins=cfg.cone_margins_m)
             ev = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True)
-            res = IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
-                (res.q, res.ok, res.quality, res.aux),
-                (ev.q, ev.ok, ev.quality, ev.aux), strict=True)))
+            res = _cat_results(res, ev)
         else:
             res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, aims=aims)
         if early > 0 and cfg.closure_stop_m > 0:
@@ -888,9 +893,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             ev = solve_pointat_batch(robot, tg, seeds[:, :e], max_iter=iters,
                                      aims=None if aims is None else aims[:, :e],
                                      stop=cfg.closure_stop_m)
-            res = IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
-                (res.q, res.ok, res.quality, res.aux),
-                (ev.q, ev.ok, ev.quality, ev.aux), strict=True)))
+            res = _cat_results(res, ev)
         if len(roll) == 0 or not res.ok.any():
             return res
         # Joints that spin the tool about its axis leave EPMC unchanged but not collisions
@@ -947,9 +950,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 # the mirrored witness as it is (no iteration), and solved from
                 ev = solve_m(c, sd, 0)
                 res = strong_m(c, sd)
-                return IKResult(*(np.concatenate([a, b], axis=1) for a, b in zip(
-                    (ev.q, ev.ok, ev.quality, ev.aux), (res.q, res.ok, res.quality, res.aux),
-                    strict=True)))
+                return _cat_results(ev, res)
 
             _mirror_fill(fl, signs, jm, cfg.collision_retries,
                          lambda: fl.close(strong_m, pool_m), mirror_m)

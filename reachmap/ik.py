@@ -77,6 +77,19 @@ def _clamp(q, lower, upper):
             q[i] = upper[i]
 
 
+@nb.njit(cache=True, inline="always")
+def _empty_seed(seeds, i, j, qout, ok, quality, aux):
+    """Mark result (i, j) of a batch not ok (quality -inf); if seed (i, j) is empty (NaN),
+    also fill its q and aux with NaN and return True (the caller skips it)."""
+    ok[i, j] = False
+    quality[i, j] = -np.inf
+    if np.isnan(seeds[i, j, 0]):
+        qout[i, j, :] = np.nan
+        aux[i, j, :] = np.nan
+        return True
+    return False
+
+
 @nb.njit(cache=True)
 def _solve3(A, b):
     """Solve the 3x3 SPD system A x = b (Cramer's rule is fine for a damped J J^T)."""
@@ -311,12 +324,7 @@ def _pointat_batch(seeds, targets, aims, parent, rot, pos, axis, jtype, base_rot
         R = np.empty((3, 3))
         p = np.empty(3)
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             _pointat_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
                          support, lower, upper, fj, fR, fp, tax, aims[i, j], eps_min, eps_max,
@@ -461,12 +469,13 @@ def _pointcone_one(q0, parent, rot, pos, axis, jtype, base_rot, base_pos, suppor
     a = np.empty(3)
     u = np.empty(3)
     v = np.empty(3)
+    w = np.empty(3)
+    pt = np.empty(3)
+    e = np.empty(3)
     x = np.empty(3)  # (d, th, ph)
-    _fk(q, parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
-    _frame_pose_into(oR, op, base_rot, base_pos, fj, fR, fp, R, tip)
-    _mv3(R, tax, a)
-    _mv3(R, b1, u)
-    _mv3(R, b2, v)
+    # the seed's tip, axis and cone directions (th = 0: w is the axis)
+    _cone_point(q, 0.0, 0.0, 0.0, parent, rot, pos, axis, jtype, base_rot, base_pos, fj, fR,
+                fp, tax, b1, b2, target, oR, op, R, tip, a, u, v, w, pt, e)
     dx = target - tip
     dist = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
     ca = (dx[0] * a[0] + dx[1] * a[1] + dx[2] * a[2]) / max(dist, 1e-12)
@@ -505,12 +514,7 @@ def _pointcone_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot, ba
         R = np.empty((3, 3))
         p = np.empty(3)
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             _pointcone_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot, base_pos,
                            support, lower, upper, fj, fR, fp, tax, b1, b2, targets[i], dmin,
@@ -674,12 +678,7 @@ def _pointat_clear_batch(seeds, targets, parent, rot, pos, axis, jtype, base_rot
         R = np.empty((3, 3))
         p = np.empty(3)
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             q = seeds[i, j].copy()
             _pointat_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower,
@@ -1256,12 +1255,7 @@ def _view_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos,
         out = np.empty(5)
         occ_left = occ_seeds
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             ri = refine_iters if j < refine_seeds else 0
             out[4] = 0.0
@@ -1299,12 +1293,7 @@ def _clear_batch(seeds, discs, parent, rot, pos, axis, jtype, base_rot, base_pos
         T = np.eye(4)
         xc, yc, r = discs[i, 0], discs[i, 1], discs[i, 2]
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             q = seeds[i, j].copy()
             # the coarse ring first; a view it passes that the full test finds hidden is
@@ -1401,12 +1390,7 @@ def _pose_batch(seeds, Rt, pt, parent, rot, pos, axis, jtype, base_rot, base_pos
     for i in nb.prange(n):
         qtmp = np.empty(nj)
         for j in range(s):
-            ok[i, j] = False
-            quality[i, j] = -np.inf
-            if np.isnan(seeds[i, j, 0]):
-                qout[i, j, :] = np.nan
-                aux[i, j, 0] = np.nan
-                aux[i, j, 1] = np.nan
+            if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             ep, er, _ = _pose_one(seeds[i, j], parent, rot, pos, axis, jtype, base_rot,
                                   base_pos, support, lower, upper, fj, fR, fp, Rt[i], pt[i],
