@@ -387,12 +387,17 @@ class _Flood:
             self.solve = old
 
     def _neighbour_count(self) -> np.ndarray:
-        f = np.pad(self.layer.feasible, 1).astype(np.int64)
-        nx, ny = self.shape
-        c = np.zeros(self.shape, np.int64)
-        for di, dj in _NEIGHBOURS:
-            c += f[1 + di:1 + di + nx, 1 + dj:1 + dj + ny]
-        return c
+        # feasible cells in each 3 x 3 window (sums along one axis, then the other), less
+        # the centre; counted in uint8 (at most 9)
+        f = self.layer.feasible.view(np.uint8)
+        col = f.copy()
+        col[1:] += f[:-1]
+        col[:-1] += f[1:]
+        c = col.copy()
+        c[:, 1:] += col[:, :-1]
+        c[:, :-1] += col[:, 1:]
+        c -= f
+        return c.astype(np.int64)
 
     def neighbour_seeds(self, cells: np.ndarray, include_self: bool = False) -> np.ndarray:
         """Distinct witnesses of the feasible neighbours of ``cells``, best quality first

@@ -816,6 +816,64 @@ _ACTIVE_SETS = np.array(sorted(range(1, 256), key=lambda x: (bin(x).count("1"), 
                         dtype=np.int64)
 
 
+@nb.njit(cache=True, inline="always")
+def _minmax_kkt(mask, v, M, A, b, idx, lam):
+    """Solve the KKT system of :func:`_minmax_step`'s dual on the active set ``mask`` (a
+    bit mask over the m constraints); lam (m,) written. Returns nu, or -inf when the
+    system is singular or lam or an inactive constraint violates the KKT conditions."""
+    m = v.shape[0]
+    k = 0
+    for i in range(m):
+        if (mask >> i) & 1:
+            idx[k] = i
+            k += 1
+    for a in range(k):
+        for c in range(k):
+            A[a, c] = M[idx[a], idx[c]]
+        A[a, k] = -1.0
+        A[k, a] = 1.0
+        b[a] = -v[idx[a]]
+    A[k, k] = 0.0
+    b[k] = 1.0
+    # Gaussian elimination with partial pivoting on the (k+1) system
+    for c in range(k + 1):
+        piv = c
+        for a in range(c + 1, k + 1):
+            if abs(A[a, c]) > abs(A[piv, c]):
+                piv = a
+        if abs(A[piv, c]) < 1e-300:
+            return -np.inf
+        if piv != c:
+            for e in range(k + 1):
+                A[c, e], A[piv, e] = A[piv, e], A[c, e]
+            b[c], b[piv] = b[piv], b[c]
+        for a in range(c + 1, k + 1):
+            f = A[a, c] / A[c, c]
+            for e in range(c, k + 1):
+                A[a, e] -= f * A[c, e]
+            b[a] -= f * b[c]
+    for c in range(k, -1, -1):
+        s = b[c]
+        for e in range(c + 1, k + 1):
+            s -= A[c, e] * b[e]
+        b[c] = s / A[c, c]
+    lam[:] = 0.0
+    for a in range(k):
+        if b[a] < -1e-12:
+            return -np.inf
+        lam[idx[a]] = max(b[a], 0.0)
+    nu = b[k]
+    for i in range(m):
+        if lam[i] != 0.0:
+            continue
+        g = v[i]
+        for j in range(m):
+            g += M[i, j] * lam[j]
+        if g < nu - 1e-10 * (1.0 + abs(nu)):
+            return -np.inf
+    return nu
+
+
 @nb.njit(cache=True)
 def _minmax_step(v, G, mu, d):
     """Proximal max-min step: d = argmax_d min_i (v_i + G_i d) - |d|^2 / (2 mu).
@@ -839,84 +897,22 @@ def _minmax_step(v, G, mu, d):
     b = np.empty(m + 1)
     idx = np.empty(m, np.int64)
     lam = np.empty(m)
-    best_lam = np.zeros(m)
-    best_obj = np.inf
-    best_nu = -np.inf
+    nu = -np.inf
     for t in range(_ACTIVE_SETS.shape[0]):
         mask = _ACTIVE_SETS[t]
         if mask >= 1 << m:
             continue
-        k = 0
-        for i in range(m):
-            if (mask >> i) & 1:
-                idx[k] = i
-                k += 1
-        for a in range(k):
-            for c in range(k):
-                A[a, c] = M[idx[a], idx[c]]
-            A[a, k] = -1.0
-            A[k, a] = 1.0
-            b[a] = -v[idx[a]]
-        A[k, k] = 0.0
-        b[k] = 1.0
-        # Gaussian elimination with partial pivoting on the (k+1) system
-        singular = False
-        for c in range(k + 1):
-            piv = c
-            for a in range(c + 1, k + 1):
-                if abs(A[a, c]) > abs(A[piv, c]):
-                    piv = a
-            if abs(A[piv, c]) < 1e-300:
-                singular = True
-                break
-            if piv != c:
-                for e in range(k + 1):
-                    A[c, e], A[piv, e] = A[piv, e], A[c, e]
-                b[c], b[piv] = b[piv], b[c]
-            for a in range(c + 1, k + 1):
-                f = A[a, c] / A[c, c]
-                for e in range(c, k + 1):
-                    A[a, e] -= f * A[c, e]
-                b[a] -= f * b[c]
-        if singular:
-            continue
-        for c in range(k, -1, -1):
-            s = b[c]
-            for e in range(c + 1, k + 1):
-                s -= A[c, e] * b[e]
-            b[c] = s / A[c, c]
-        lam[:] = 0.0
-        neg = False
-        for a in range(k):
-            if b[a] < -1e-12:
-                neg = True
-            lam[idx[a]] = max(b[a], 0.0)
-        if neg:
-            continue
-        nu = b[k]
-        obj = 0.0
-        viol = False
-        for i in range(m):
-            g = v[i]
-            for j in range(m):
-                g += M[i, j] * lam[j]
-            obj += lam[i] * (v[i] + 0.5 * (g - v[i]))
-            if lam[i] == 0.0 and g < nu - 1e-10 * (1.0 + abs(nu)):
-                viol = True
-        if viol:
-            continue
-        best_obj = obj
-        best_lam[:] = lam
-        best_nu = nu
-        break
-    if best_obj == np.inf:
+        nu = _minmax_kkt(mask, v, M, A, b, idx, lam)
+        if nu > -np.inf:
+            break
+    if nu == -np.inf:
         return -np.inf
     for k in range(n):
         s = 0.0
         for i in range(m):
-            s += G[i, k] * best_lam[i]
+            s += G[i, k] * lam[i]
         d[k] = mu * s
-    return best_nu
+    return nu
 
 
 # Quality at which a refinement that started infeasible stops: a margin beyond rounding
@@ -1045,11 +1041,14 @@ def _view_refine(q, parent, rot, pos, axis, jtype, base_rot, base_pos, lower, up
                               fp, fx, fy, cx, cy, w, h, xc, yc, r, delta, oR, op, T, vt)
             vt[5] = _jl_piece(qt, lower, upper, gt)
             ht = min(ht, vt[5])
-            if occ_ring > 0:
+            # the clearances are the costly margins: a trial that the others already
+            # reject (ht <= hq) does not need them, and the view rays' clearance stops
+            # once it is below hq r (a safe 1e-12 m below: then it rejects the trial too)
+            if occ_ring > 0 and ht > hq:
                 vt[io] = _view_clearance(T[:3, 3].copy(), xc, yc, r, box_T, box_half,
-                                         occ_ring, r, gct) / r
+                                         occ_ring, r, gct, hq * r - 1e-12) / r
                 ht = min(ht, vt[io])
-            if arm:
+            if arm and ht > hq:
                 vt[ia] = _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask,
                                         group, grp_cen, grp_rad, cbox_T, cbox_half, r, gat) / r
                 ht = min(ht, vt[ia])

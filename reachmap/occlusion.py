@@ -176,6 +176,21 @@ def _view_blocked(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np
     _in_box_frames(cam_pos, box_T, keep, qc)
     d = np.empty(3)
     point = np.zeros(3)
+    # a box that every segment clears cannot block: skip it when the lower bound of
+    # _view_clearance over the disc (the centre segment's envelope - r t) is positive
+    a = np.empty(6)
+    bl = np.empty(6)
+    g = np.empty(3)
+    _sample_point(0, xc, yc, r, n_ring, point)
+    for b in range(nb_):
+        if keep[b]:
+            _ray_lines(cam_pos, point, box_T[b], qc[b], box_half[b], d, a, bl)
+            for i in range(6):
+                bl[i] -= r
+            if _envelope_min(a, bl, box_T[b], g) > 1e-9:
+                keep[b] = False
+    if not keep.any():
+        return False
     for s in range(1 + n_ring + n_ring // 2):
         _sample_point(s, xc, yc, r, n_ring, point)
         for b in range(nb_):
@@ -219,6 +234,16 @@ def _clearance_lines(q0: np.ndarray, d: np.ndarray, half: np.ndarray, a: np.ndar
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
+def _ray_lines(cam_pos: np.ndarray, point: np.ndarray, T: np.ndarray, qc: np.ndarray,
+               half: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    """The six lines a, b (6,) of :func:`_clearance_lines` for the segment cam_pos ->
+    point (3,) and the box (T (4, 4), half (3,)), with the camera already in its frame
+    (qc (3,)); d (3,): scratch."""
+    _direction_in_box_frame(cam_pos, point, T, d)
+    _clearance_lines(qc, d, half, a, b)
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _envelope_min(a: np.ndarray, b: np.ndarray, T: np.ndarray, grad: np.ndarray) -> float:
     """min over t in [0, 1] of max_i (a_i + b_i t) (see :func:`_segment_box_clearance`) and
     its derivative with respect to the segment start, into grad (3,)."""
@@ -259,39 +284,50 @@ def _envelope_min(a: np.ndarray, b: np.ndarray, T: np.ndarray, grad: np.ndarray)
 @numba.njit(cache=True, fastmath=False, inline="always")
 def _sample_clearance(cam_pos: np.ndarray, point: np.ndarray, box_T: np.ndarray,
                       box_half: np.ndarray, keep: np.ndarray, qc: np.ndarray, cap: float,
-                      grad: np.ndarray, g: np.ndarray, d: np.ndarray, a: np.ndarray,
-                      b: np.ndarray) -> float:
-    """min(cap, clearance of the segment cam_pos -> point from the boxes with ``keep``);
-    grad (3,) its derivative with respect to cam_pos (zero when capped). ``qc`` (nb, 3):
-    the camera in the box frames (:func:`_in_box_frames`); g, d (3,), a, b (6,): scratch.
-    The same arithmetic as :func:`_segment_box_clearance`."""
-    best = cap
+                      lower: np.ndarray, best: float, grad: np.ndarray, g: np.ndarray,
+                      d: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """min(cap, clearance of the segment cam_pos -> point from the boxes with ``keep``
+    whose ``lower`` bound (nb,) [m] is below ``best``); grad (3,) its derivative with
+    respect to cam_pos (zero when capped). ``qc`` (nb, 3): the camera in the box frames
+    (:func:`_in_box_frames`); g, d (3,), a, b (6,): scratch. The same arithmetic as
+    :func:`_segment_box_clearance`."""
+    out = cap
     grad[:] = 0.0
     for bx in range(box_T.shape[0]):
-        if keep[bx]:
-            _direction_in_box_frame(cam_pos, point, box_T[bx], d)
-            _clearance_lines(qc[bx], d, box_half[bx], a, b)
+        if keep[bx] and lower[bx] - 1e-12 < best:
+            _ray_lines(cam_pos, point, box_T[bx], qc[bx], box_half[bx], d, a, b)
             c = _envelope_min(a, b, box_T[bx], g)
-            if c < best:
-                best = c
+            if c < out:
+                out = c
                 grad[:] = g
-    return best
+    return out
 
 
 @numba.njit(cache=True, fastmath=False)
 def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np.ndarray,
-                    box_half: np.ndarray, n_ring: int, cap: float, grad: np.ndarray) -> float:
+                    box_half: np.ndarray, n_ring: int, cap: float, grad: np.ndarray,
+                    floor: float = -np.inf) -> float:
     """Smallest :func:`_segment_box_clearance` [m] over the samples of :func:`_view_blocked`
     (centre, ``n_ring`` boundary points, ``n_ring // 2`` at r / 2) and the boxes, capped
     at ``cap``; grad (3,) gets its derivative with respect to the camera centre (zero when
     capped). Positive means that sampled test sees the disc unblocked. Boxes whose
-    clearance from the bounds of the view volume exceeds ``cap`` are skipped.
+    clearance from the bounds of the view volume exceeds ``cap`` are skipped. Once the
+    minimum found is below ``floor`` [m], that value is returned at once (an upper bound
+    of the minimum, which is then below ``floor`` too; grad is that sample's).
 
-    Exact, but not every sample is evaluated: the clearance of a sample is 1-Lipschitz in
-    the ground point (each point of the segment moves by at most as much, and a Chebyshev
-    distance is 1-Lipschitz). Every 16th sample of a circle is evaluated; then each arc
-    between two evaluated samples is bisected unless that bound (with the arc length,
-    which is >= the chord) shows that no sample inside it can lower the current minimum.
+    Exact, but not every sample and box is evaluated:
+
+    * a box is skipped on a circle of radius rho once a lower bound of its clearance over
+      every point of that circle is not below the current minimum. The bound: moving the
+      ground point by rho from the centre moves the point at parameter t of the segment
+      by t rho, so the clearance is >= min over t of (the centre segment's envelope
+      - rho t), one more :func:`_envelope_min`;
+    * the clearance of a sample is 1-Lipschitz in the ground point (each point of the
+      segment moves by at most as much, and a Chebyshev distance is 1-Lipschitz). Every
+      16th sample of a circle is evaluated; then each arc between two evaluated samples
+      is bisected unless that bound (with the arc length, which is >= the chord) shows
+      that no sample inside it can lower the current minimum. (A box skipped at an end of
+      an arc stays skipped inside it: the minimum only falls.)
     """
     lo0, hi0 = min(cam_pos[0], xc - r), max(cam_pos[0], xc + r)
     lo1, hi1 = min(cam_pos[1], yc - r), max(cam_pos[1], yc + r)
@@ -313,11 +349,27 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
     d = np.empty(3)
     la = np.empty(6)
     lb = np.empty(6)
+    ls = np.empty(6)
     point = np.zeros(3)
+    # the centre, box by box, and each box's lower bounds on the two circles
+    lower = np.empty((2, nb_))
     _sample_point(0, xc, yc, r, n_ring, point)
-    best = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g, d, la,
-                             lb)
-    grad[:] = gs
+    best = cap
+    for bx in range(nb_):
+        if not keep[bx]:
+            continue
+        _ray_lines(cam_pos, point, box_T[bx], qc[bx], box_half[bx], d, la, lb)
+        c = _envelope_min(la, lb, box_T[bx], g)
+        if c < best:
+            best = c
+            grad[:] = g
+            if best < floor:
+                return best
+        for circle in range(2):
+            rho = r if circle == 0 else 0.5 * r
+            for i in range(6):
+                ls[i] = lb[i] - rho
+            lower[circle, bx] = _envelope_min(la, ls, box_T[bx], gs)
     n_in = n_ring // 2
     for circle in range(2):
         n = n_ring if circle == 0 else n_in
@@ -325,6 +377,7 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
             continue
         s0 = 1 if circle == 0 else 1 + n_ring  # sample index of point k = 0
         rho = r if circle == 0 else 0.5 * r
+        lw = lower[circle]
         m = max(1, n // 16)
         alpha = 2.0 * math.pi * rho / n  # arc between neighbouring samples [m]
         v = np.empty(n)  # clearances of the samples evaluated so far
@@ -333,11 +386,13 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
         top = 0
         for k in range(0, n, m):
             _sample_point(s0 + k, xc, yc, r, n_ring, point)
-            v[k] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g,
-                                     d, la, lb)
+            v[k] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, lw, best,
+                                     gs, g, d, la, lb)
             if v[k] < best:
                 best = v[k]
                 grad[:] = gs
+                if best < floor:
+                    return best
             sa[top], sb[top] = k, min(k + m, n)
             top += 1
         while top > 0:
@@ -351,11 +406,13 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
                 continue
             mid = (ia + ib) // 2
             _sample_point(s0 + mid, xc, yc, r, n_ring, point)
-            v[mid] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, gs, g,
-                                       d, la, lb)
+            v[mid] = _sample_clearance(cam_pos, point, box_T, box_half, keep, qc, cap, lw,
+                                       best, gs, g, d, la, lb)
             if v[mid] < best:
                 best = v[mid]
                 grad[:] = gs
+                if best < floor:
+                    return best
             sa[top], sb[top] = ia, mid
             sa[top + 1], sb[top + 1] = mid, ib
             top += 2

@@ -220,6 +220,13 @@ def test_view_clearance_skips_only_samples_that_cannot_lower_it(cam, xy, r, n_ri
                                                         cap, np.empty(3)), cam)
     if fd is not None:
         np.testing.assert_allclose(grad, fd, atol=1e-5)
+    # with a floor: below it, some value between the minimum and the floor; else the same
+    floor = got + rng.uniform(-0.05, 0.05)
+    early = O._view_clearance(cam, xy[0], xy[1], r, T, half, n_ring, cap, grad, floor)
+    if got < floor:
+        assert got <= early < floor
+    else:
+        assert early == got
 
 
 @settings(max_examples=300, deadline=None)
