@@ -122,7 +122,8 @@ class BuildConfig:
     #                              and at 8 points beside it
     cone_margins_m: tuple[float, float] = (0.25, 0.02)  # ... solved twice: once keeping
     #        these fractions of the band's and cone's half-widths and of the joints'
-    #        half-ranges free (first, if it can), once in the full bounds
+    #        half-ranges free (first, if it can; in the closures only from the local
+    #        seeds, not from the restart pool), once in the full bounds
     view_iters: int = 10  # ascent iterations for NSV
     view_good: float = 0.05  # stop the NSV ascent at this quality
     occlusion_ring: int = 128  # body-occlusion test: samples on the TROI boundary circle
@@ -524,6 +525,38 @@ class _SampleSeeds:
         return out
 
 
+def _free_samples(collides: Callable[[np.ndarray], np.ndarray] | None, Q: np.ndarray,
+                  used: np.ndarray, n_lead: int) -> np.ndarray:
+    """Which forward samples the build keeps: collision-free ones among the ``used``
+    samples and among the leading samples, enough of them for ``n_lead`` collision-free
+    ones (restarts). Only those are checked, so the kept samples, in their order, are the
+    same as if every sample had been checked.
+
+    Args:
+        collides: ``robot.collides`` (None: collisions ignored, every sample is free).
+        Q: samples [rad], shape (n, nq).
+        used: bool, shape (n,): the samples with a ground hit.
+        n_lead: collision-free leading samples wanted.
+
+    Returns:
+        bool, shape (n,): checked and collision-free (False for samples not checked).
+    """
+    n = len(Q)
+    check = used.copy()
+    lead = min(n, 2 * n_lead + 64)
+    while True:
+        check[:lead] = True
+        free = np.zeros(n, dtype=bool)
+        if collides is None:
+            free[check] = True
+        else:
+            idx = np.nonzero(check)[0]
+            free[idx] = ~collides(Q[idx])
+        if lead == n or free[:lead].sum() >= n_lead:
+            return free
+        lead = min(n, 2 * lead)
+
+
 def _stage_path(ckpt: Path, name: str) -> Path:
     return ckpt / f"{name}.npz"
 
@@ -759,13 +792,10 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     rng = np.random.default_rng(cfg.seed)
     lo, hi = robot.chain.lower, robot.chain.upper
     Q = rng.uniform(lo, hi, size=(cfg.n_samples, nq))
-    if cfg.collision:
-        Q = Q[~robot.collides(Q)]
     collide = _FreeCache(robot.collides) if cfg.collision else None
-    # collision-free random restarts
-    restarts = Q[: max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o)].copy()
 
-    # forward samples: flame axis hits, optical-axis hits
+    # forward samples: flame axis hits, optical-axis hits (of every sample; only the
+    # collision-free ones are kept below)
     Tt = fk_batch(robot.chain, robot.tool, Q)
     ax = Tt[:, :3, :3] @ robot.tool_axis
     tip = Tt[:, :3, 3]
@@ -784,8 +814,18 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                          float(radii[0]), cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
                          float(cam.height))
     keep_o = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
-    G, Qo = G[keep_o], Q[hit_o][keep_o]
-    Qm = Q[hit_m]
+    use_o = np.zeros(len(Q), dtype=bool)
+    use_o[np.nonzero(hit_o)[0][keep_o]] = True
+    n_lead = max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o, cfg.closure_restarts_m,
+                 cfg.closure_restarts_o)
+    free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
+    # the first collision-free samples: random restarts, the closures' restart pools
+    lead = Q[np.nonzero(free)[0][:n_lead]]
+    restarts = lead[: max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o)].copy()
+    P = P[free[hit_m]]
+    Qm = Q[hit_m & free]
+    G = G[keep_o][free[use_o]]
+    Qo = Q[use_o & free]
 
     # left-right symmetry of the arm: the signs that mirror a configuration (None: none)
     # (a symmetric arm gets a grid symmetric about y = 0, with or without the mirror pass)
@@ -799,7 +839,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         tan_c = math.hypot(cam.width / 2 / cam.fx, cam.height / 2 / cam.fy)
         omega = task.delta * cam.width * cam.height / (cam.fx * cam.fy) / (1 + tan_c**2) ** 1.5
         d_max = float(radii[-1]) * math.sqrt(math.pi / omega)
-        Tk = Tc[hit_o][keep_o]
+        Tk = Tc[use_o & free]
         pts = [P[:, :2], G[:, :2]]
         for u, v in ((0.0, 0.0), (cam.width, 0.0), (0.0, cam.height), (cam.width, cam.height)):
             ray_c = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
@@ -882,9 +922,12 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             aims = tg[:, None, :] + aim_off[k][None, :, :]
         if cone:
             # the cone's solver stops at the first point of the cone it reaches, often its
-            # edge: each seed is solved once keeping margins (robust witnesses, which win
-            # the quality ranking where they are valid and free) and once without
-            res = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True,
+            # edge: each seed is solved once without margins and, for the local seeds
+            # (all of them when ``early`` is 0), once keeping margins (robust witnesses,
+            # which win the quality ranking where they are valid and free; from the pool's
+            # far seeds they seldom do)
+            sm = seeds[:, :early] if early > 0 else seeds
+            res = solve_pointat_batch(robot, tg, sm, max_iter=iters, cone=True,
                                       cone_margins=cfg.cone_margins_m)
             ev = solve_pointat_batch(robot, tg, seeds, max_iter=iters, cone=True)
             res = _cat_results(res, ev)
@@ -938,7 +981,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         c0, s0 = _group_seeds(cells[okc], Qm[okc], 2, shape)
         fl.attempt(c0, s0)
         fl.run(lambda n: report("R_m", 0, f"{n} cells"))
-        pool_m = Q[: cfg.closure_restarts_m]
+        pool_m = lead[: cfg.closure_restarts_m]
 
         def strong_m(c: np.ndarray, sd: np.ndarray) -> IKResult:
             # the closure's seeds are the local ones (neighbours, their perturbed copies)
@@ -1047,7 +1090,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
             strong_o = view_solver(r, cfg.closure_iters_o, cfg.closure_refine_o,
                                    cfg.closure_refine_seeds_o, cfg.closure_occlusion_seeds_o)
-            fl.close(strong_o, Q[: cfg.closure_restarts_o],
+            fl.close(strong_o, lead[: cfg.closure_restarts_o],
                      lambda n, stage=stage, k=k: report(stage, 1 + k, f"{n} cells (closure)"))
             lay = fl.layer
             lay.seconds = time.perf_counter() - t0
@@ -1185,7 +1228,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         "seconds_closure_observation": [lay.seconds_closure for lay in layers_o],
         "solves_manipulation": lay_m.solves,
         "solves_observation": [lay.solves for lay in layers_o],
-        "forward_samples": int(len(Q)),
+        "forward_samples": int(free.sum()),
         "mirror_signs": None if signs is None else [int(v) for v in signs],
         "feasible_touches_grid_border": border,
         "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],

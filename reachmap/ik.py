@@ -385,6 +385,11 @@ def _cone_lm(q, x, lower, upper, lo3, hi3, parent, rot, pos, axis, jtype, base_r
     e = np.empty(3)
     xt = np.empty(3)
     qt = np.empty(nj)
+    # the trial's frames go to a second set, swapped with the first on acceptance, so a
+    # rejected step leaves the current iterate's frames as they were
+    oR2, op2, R2 = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((3, 3))
+    tip2, a2, u2, v2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    w2, pt2, e2 = np.empty(3), np.empty(3), np.empty(3)
     err = _cone_point(q, x[0], x[1], x[2], parent, rot, pos, axis, jtype, base_rot, base_pos,
                       fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v, w, pt, e)
     mu = lam
@@ -423,21 +428,20 @@ def _cone_lm(q, x, lower, upper, lo3, hi3, parent, rot, pos, axis, jtype, base_r
                 xt[k - nj] = min(max(x[k - nj] + step, lo3[k - nj]), hi3[k - nj])
         _clamp(qt, lower, upper)
         err2 = _cone_point(qt, xt[0], xt[1], xt[2], parent, rot, pos, axis, jtype, base_rot,
-                           base_pos, fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v,
-                           w, pt, e)
+                           base_pos, fj, fR, fp, tax, b1, b2, target, oR2, op2, R2, tip2, a2,
+                           u2, v2, w2, pt2, e2)
         if err2 < err:
             q[:] = qt
             x[:] = xt
             err = err2
             mu = max(mu * 0.5, 1e-6)
+            oR, oR2, op, op2, R, R2 = oR2, oR, op2, op, R2, R
+            tip, tip2, a, a2, u, u2, v, v2 = tip2, tip, a2, a, u2, u, v2, v
+            w, w2, pt, pt2, e, e2 = w2, w, pt2, pt, e2, e
         else:
             mu *= 4.0
             if mu > 10.0:
                 break
-            # restore the current iterate's frames and residual for the next Jacobian
-            _cone_point(q, x[0], x[1], x[2], parent, rot, pos, axis, jtype, base_rot,
-                        base_pos, fj, fR, fp, tax, b1, b2, target, oR, op, R, tip, a, u, v,
-                        w, pt, e)
     return err
 
 

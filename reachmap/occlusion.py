@@ -180,14 +180,13 @@ def _view_blocked(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: np
     # _view_clearance over the disc (the centre segment's envelope - r t) is positive
     a = np.empty(6)
     bl = np.empty(6)
+    ls = np.empty(6)
     g = np.empty(3)
     _sample_point(0, xc, yc, r, n_ring, point)
     for b in range(nb_):
         if keep[b]:
             _ray_lines(cam_pos, point, box_T[b], qc[b], box_half[b], d, a, bl)
-            for i in range(6):
-                bl[i] -= r
-            if _envelope_min(a, bl, box_T[b], g) > 1e-9:
+            if _disc_lower_bound(a, bl, r, box_T[b], ls, g) > 1e-9:
                 keep[b] = False
     if not keep.any():
         return False
@@ -282,6 +281,19 @@ def _envelope_min(a: np.ndarray, b: np.ndarray, T: np.ndarray, grad: np.ndarray)
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
+def _disc_lower_bound(a: np.ndarray, b: np.ndarray, rho: float, T: np.ndarray,
+                      scratch: np.ndarray, grad: np.ndarray) -> float:
+    """A lower bound [m] of the clearance from a box of every ray to a point within rho [m]
+    of the ground point of the ray whose lines are (a, b) (:func:`_ray_lines`): moving the
+    ground point by rho moves the ray's point at parameter t by at most rho t, so the
+    bound is the envelope of the same lines with their values lowered by rho
+    (``scratch`` (6,): those values; ``grad`` (3,): scratch of :func:`_envelope_min`)."""
+    for i in range(6):
+        scratch[i] = b[i] - rho
+    return _envelope_min(a, scratch, T, grad)
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _sample_clearance(cam_pos: np.ndarray, point: np.ndarray, box_T: np.ndarray,
                       box_half: np.ndarray, keep: np.ndarray, qc: np.ndarray, cap: float,
                       lower: np.ndarray, best: float, grad: np.ndarray, g: np.ndarray,
@@ -367,9 +379,7 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
                 return best
         for circle in range(2):
             rho = r if circle == 0 else 0.5 * r
-            for i in range(6):
-                ls[i] = lb[i] - rho
-            lower[circle, bx] = _envelope_min(la, ls, box_T[bx], gs)
+            lower[circle, bx] = _disc_lower_bound(la, lb, rho, box_T[bx], ls, gs)
     n_in = n_ring // 2
     for circle in range(2):
         n = n_ring if circle == 0 else n_in

@@ -157,6 +157,34 @@ def test_distinct_seeds_are_greedy_by_score(rng):
                     assert np.max(np.abs(kept[a] - kept[b])) > tol
 
 
+@pytest.mark.parametrize("n_lead", [0, 5, 40, 400])
+def test_free_samples_keep_what_checking_every_sample_keeps(rng, n_lead):
+    """_free_samples checks only the used samples and enough leading ones, yet the used
+    collision-free samples and the first n_lead collision-free ones are those a check of
+    every sample gives, in the same order; nothing else is called collision-free."""
+    from reachmap.build import _free_samples
+
+    n = 1000
+    Q = rng.uniform(-1.0, 1.0, (n, 3))
+    hit = Q[:, 0] > 0.2  # a collision: any function of the configuration
+    used = rng.random(n) < 0.1
+    calls = []
+
+    def collides(X):
+        calls.append(len(X))
+        return X[:, 0] > 0.2
+
+    free = _free_samples(collides, Q, used, n_lead)
+    np.testing.assert_array_equal(free & used, ~hit & used)
+    full_lead = np.nonzero(~hit)[0][:n_lead]
+    np.testing.assert_array_equal(np.nonzero(free)[0][:n_lead], full_lead)
+    assert not (free & hit).any()
+    assert sum(calls) < n or n_lead == 400  # not every sample, unless the lead needs them
+    # collisions off: every used sample and the first n_lead are kept
+    free0 = _free_samples(None, Q, used, n_lead)
+    assert free0[used].all() and free0[:n_lead].all()
+
+
 def test_flood_retries_misses_from_their_best_end_points():
     """A cell without any valid solution is solved once more from perturbed copies of the
     end point its miss score ranks best; solved cells are not retried, and the retry's own
