@@ -37,7 +37,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -46,7 +46,7 @@ import numpy as np
 
 from . import __version__
 from .config import GridConfig
-from .errors import ReachmapError
+from .errors import ConfigError, ReachmapError
 from .ik import (
     IKResult,
     roll_variants,
@@ -152,6 +152,40 @@ class BuildConfig:
     mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
     #                      cell of each finished layer whose mirror cell is feasible from
     #                      the mirrored witness, then grow and close the layer again
+
+    def __post_init__(self) -> None:
+        """Check every field against the type of its default: flags bool, counts and
+        indices integers >= 0 (``n_samples`` >= 1), lengths, angles and fractions finite
+        numbers >= 0, ``cone_margins_m`` two fractions in [0, 1).
+
+        Raises:
+            ConfigError: naming the field and what it must be.
+        """
+        if not isinstance(self.grid, GridConfig):
+            raise ConfigError(f"build: grid must be a GridConfig, got {type(self.grid).__name__}")
+        for f in fields(self):
+            if f.name == "grid":
+                continue
+            v, d = getattr(self, f.name), f.default
+            if isinstance(d, bool):
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ConfigError(f"build: {f.name} must be true or false, got {v!r}")
+            elif isinstance(d, int):
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0:
+                    raise ConfigError(f"build: {f.name} must be an integer >= 0, got {v!r}")
+            elif isinstance(d, float):
+                if (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number))
+                        or not math.isfinite(v) or v < 0):
+                    raise ConfigError(f"build: {f.name} must be a finite number >= 0, got {v!r}")
+            elif isinstance(d, tuple):
+                ok = isinstance(v, (tuple, list)) and len(v) == len(d) and all(
+                    isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < 1
+                    for t in v)
+                if not ok:
+                    raise ConfigError(f"build: {f.name} must be {len(d)} fractions in [0, 1), "
+                                      f"got {v!r}")
+        if self.n_samples < 1:
+            raise ConfigError(f"build: n_samples must be >= 1, got {self.n_samples}")
 
     def to_dict(self) -> dict:
         """The parameters as JSON values (tuples as lists, so that a dict read back from

@@ -110,6 +110,32 @@ def test_bad_grid(bad):
         GridConfig(**bad)
 
 
+@pytest.mark.parametrize("field, bad", [
+    ("n_samples", 0), ("n_samples", -5), ("seed", -1), ("max_seeds", 2.5), ("mirror", 1),
+    ("collision", "yes"), ("closure_sigma_m", -0.1), ("margin", float("nan")),
+    ("view_good", True), ("cone_margins_m", (0.25,)), ("cone_margins_m", (0.25, 1.0)),
+    ("grid", {"resolution": 0.01}),
+])
+def test_bad_build_config_names_the_field(field, bad):
+    from reachmap.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"build: {field} must"):
+        BuildConfig(**{field: bad})
+
+
+def test_build_config_accepts_its_defaults_and_their_json():
+    import dataclasses
+    import json
+
+    cfg = BuildConfig()
+    d = json.loads(json.dumps(cfg.to_dict()))
+    d.pop("grid")
+    again = BuildConfig(**d)  # the JSON of a map's config builds again (lists for tuples)
+    assert again.to_dict() == cfg.to_dict()
+    assert dataclasses.replace(cfg, n_samples=7).n_samples == 7
+    BuildConfig(n_samples=np.int64(10), closure_sigma_m=1, view_good=0.0)
+
+
 def test_b1_builds_with_the_same_code(b1):
     """The second robot builds with no code change: only its TOML and URDF differ."""
     from reachmap.robots import read_robot
