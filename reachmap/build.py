@@ -576,16 +576,16 @@ def _free_samples(collides: Callable[[np.ndarray], np.ndarray] | None, Q: np.nda
         bool, shape (n,): checked and collision-free (False for samples not checked).
     """
     n = len(Q)
-    check = used.copy()
+    checked = np.zeros(n, dtype=bool)
+    free = np.zeros(n, dtype=bool)
+    todo = used.copy()
     lead = min(n, 2 * n_lead + 64)
     while True:
-        check[:lead] = True
-        free = np.zeros(n, dtype=bool)
-        if collides is None:
-            free[check] = True
-        else:
-            idx = np.nonzero(check)[0]
-            free[idx] = ~collides(Q[idx])
+        todo[:lead] = True
+        todo &= ~checked  # a longer lead checks only the samples not checked yet
+        idx = np.nonzero(todo)[0]
+        free[idx] = True if collides is None else ~collides(Q[idx])
+        checked |= todo
         if lead == n or free[:lead].sum() >= n_lead:
             return free
         lead = min(n, 2 * lead)
@@ -850,12 +850,12 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     keep_o = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
     use_o = np.zeros(len(Q), dtype=bool)
     use_o[np.nonzero(hit_o)[0][keep_o]] = True
-    n_lead = max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o, cfg.closure_restarts_m,
-                 cfg.closure_restarts_o)
+    n_restarts = max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o)
+    n_lead = max(n_restarts, cfg.closure_restarts_m, cfg.closure_restarts_o)
     free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
     # the first collision-free samples: random restarts, the closures' restart pools
     lead = Q[np.nonzero(free)[0][:n_lead]]
-    restarts = lead[: max(cfg.restarts_m, cfg.restarts_o, cfg.restarts_next_o)].copy()
+    restarts = lead[:n_restarts].copy()
     P = P[free[hit_m]]
     Qm = Q[hit_m & free]
     G = G[keep_o][free[use_o]]

@@ -183,29 +183,36 @@ def test_distinct_seeds_are_greedy_by_score(rng):
                     assert np.max(np.abs(kept[a] - kept[b])) > tol
 
 
-@pytest.mark.parametrize("n_lead", [0, 5, 40, 400])
-def test_free_samples_keep_what_checking_every_sample_keeps(rng, n_lead):
-    """_free_samples checks only the used samples and enough leading ones, yet the used
-    collision-free samples and the first n_lead collision-free ones are those a check of
-    every sample gives, in the same order; nothing else is called collision-free."""
+@pytest.mark.parametrize("n_lead, edge", [(0, 0.2), (5, 0.2), (40, 0.2), (400, 0.2),
+                                           (200, -0.6)])
+def test_free_samples_keep_what_checking_every_sample_keeps(rng, n_lead, edge):
+    """_free_samples checks only the used samples and enough leading ones, each once (with
+    80 % colliding the lead grows twice), yet the used collision-free samples and the first
+    n_lead collision-free ones are those a check of every sample gives, in the same order;
+    nothing else is called collision-free."""
     from reachmap.build import _free_samples
 
     n = 1000
     Q = rng.uniform(-1.0, 1.0, (n, 3))
-    hit = Q[:, 0] > 0.2  # a collision: any function of the configuration
+    hit = Q[:, 0] > edge  # a collision: any function of the configuration
     used = rng.random(n) < 0.1
     calls = []
+    seen = []
 
     def collides(X):
         calls.append(len(X))
-        return X[:, 0] > 0.2
+        seen.extend(row.tobytes() for row in X)
+        return X[:, 0] > edge
 
     free = _free_samples(collides, Q, used, n_lead)
     np.testing.assert_array_equal(free & used, ~hit & used)
     full_lead = np.nonzero(~hit)[0][:n_lead]
     np.testing.assert_array_equal(np.nonzero(free)[0][:n_lead], full_lead)
     assert not (free & hit).any()
-    assert sum(calls) < n or n_lead == 400  # not every sample, unless the lead needs them
+    assert sum(calls) < n or n_lead >= 200  # not every sample, unless the lead needs them
+    assert len(set(seen)) == len(seen)  # none twice
+    if edge < 0:
+        assert len(calls) == 3
     # collisions off: every used sample and the first n_lead are kept
     free0 = _free_samples(None, Q, used, n_lead)
     assert free0[used].all() and free0[:n_lead].all()
