@@ -42,6 +42,11 @@ from .nsv import _area_ratio, _nsv_margins, _side_margin
 from .occlusion import _view_blocked, _view_clearance
 from .robot import RobotModel
 
+# targets per chunk of the kernels' prange: a target's cost varies by orders of magnitude,
+# and numba's TBB layer lets an idle thread take single targets (reachmap._threads); the
+# results do not depend on the schedule (each iteration writes only its own outputs)
+CHUNK = 1
+
 
 @dataclass(frozen=True)
 class IKResult:
@@ -1463,10 +1468,11 @@ def solve_pointat_batch(robot: RobotModel, targets: np.ndarray, seeds: np.ndarra
     task = robot.config.task
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
-    _pointat_batch(s, t, a, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
-                   robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min, task.eps_max,
-                   math.radians(task.pointing_tol_deg), max_iter, tol, lam, k_null,
-                   float(stop), q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _pointat_batch(s, t, a, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
+                       robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min, task.eps_max,
+                       math.radians(task.pointing_tol_deg), max_iter, tol, lam, k_null,
+                       float(stop), q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
@@ -1490,10 +1496,11 @@ def _solve_pointcone(robot: RobotModel, t: np.ndarray, s: np.ndarray, max_iter: 
     inner, jl_inner = (float(v) for v in margins)
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
-    _pointcone_batch(s, t, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
-                     robot.tool.rot, robot.tool.pos, tax, b1, b2, task.eps_min, task.eps_max,
-                     tol_rad, dmin, dmax, tol_rad * (1.0 - 1e-4), inner, jl_inner, max_iter,
-                     1e-7, 1e-3, q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _pointcone_batch(s, t, *chain_args(ch), ch.support, ch.lower, ch.upper, robot.tool.joint,
+                         robot.tool.rot, robot.tool.pos, tax, b1, b2, task.eps_min, task.eps_max,
+                         tol_rad, dmin, dmax, tol_rad * (1.0 - 1e-4), inner, jl_inner, max_iter,
+                         1e-7, 1e-3, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
@@ -1517,11 +1524,12 @@ def solve_pointat_clear_batch(robot: RobotModel, targets: np.ndarray, seeds: np.
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
     sp = robot.spheres()
-    _pointat_clear_batch(s, t, *chain_args(ch), ch.lower, ch.upper, robot.tool.joint,
-                         robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min,
-                         task.eps_max, math.radians(task.pointing_tol_deg), iters, sp.joint,
-                         sp.centre, sp.radius, sp.mask, sp.group, sp.group_centre,
-                         sp.group_radius, sp.box_T, sp.box_half, q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _pointat_clear_batch(s, t, *chain_args(ch), ch.lower, ch.upper, robot.tool.joint,
+                             robot.tool.rot, robot.tool.pos, robot.tool_axis, task.eps_min,
+                             task.eps_max, math.radians(task.pointing_tol_deg), iters, sp.joint,
+                             sp.centre, sp.radius, sp.mask, sp.group, sp.group_centre,
+                             sp.group_radius, sp.box_T, sp.box_half, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
@@ -1547,11 +1555,12 @@ def solve_view_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarray, *,
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
     bb = robot.body_boxes
-    _view_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
-                robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
-                float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
-                np.ascontiguousarray(bb.half), n_ring, max_iter, good, refine_iters,
-                refine_seeds, occ_seeds, q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _view_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
+                    robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
+                    float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
+                    np.ascontiguousarray(bb.half), n_ring, max_iter, good, refine_iters,
+                    refine_seeds, occ_seeds, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
@@ -1579,12 +1588,13 @@ def solve_view_clear_batch(robot: RobotModel, discs: np.ndarray, seeds: np.ndarr
     ch = robot.chain
     bb = robot.body_boxes
     sp = robot.spheres()
-    _clear_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint, robot.camera.rot,
-                 robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
-                 float(cam.height), robot.config.task.delta, np.ascontiguousarray(bb.T),
-                 np.ascontiguousarray(bb.half), n_ring, iters, occ_ring, sp.joint, sp.centre,
-                 sp.radius, sp.mask, sp.group, sp.group_centre, sp.group_radius, sp.box_T,
-                 sp.box_half, q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _clear_batch(s, d, *chain_args(ch), ch.lower, ch.upper, robot.camera.joint,
+                     robot.camera.rot, robot.camera.pos, cam.fx, cam.fy, cam.cx, cam.cy,
+                     float(cam.width), float(cam.height), robot.config.task.delta,
+                     np.ascontiguousarray(bb.T), np.ascontiguousarray(bb.half), n_ring, iters,
+                     occ_ring, sp.joint, sp.centre, sp.radius, sp.mask, sp.group,
+                     sp.group_centre, sp.group_radius, sp.box_T, sp.box_half, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
@@ -1600,9 +1610,10 @@ def solve_pose_batch(robot: RobotModel, frame, targets: np.ndarray, seeds: np.nd
     s = _seeds(robot, seeds, T.shape[0])
     q, ok, qual, aux = _alloc(s.shape[0], s.shape[1], robot.nq)
     ch = robot.chain
-    _pose_batch(s, np.ascontiguousarray(T[:, :3, :3]), np.ascontiguousarray(T[:, :3, 3]),
-                *chain_args(ch), ch.support, ch.lower, ch.upper, frame.joint, frame.rot,
-                frame.pos, max_iter, tol, lam, q, ok, qual, aux)
+    with nb.parallel_chunksize(CHUNK):
+        _pose_batch(s, np.ascontiguousarray(T[:, :3, :3]), np.ascontiguousarray(T[:, :3, 3]),
+                    *chain_args(ch), ch.support, ch.lower, ch.upper, frame.joint, frame.rot,
+                    frame.pos, max_iter, tol, lam, q, ok, qual, aux)
     return IKResult(q, ok, qual, aux)
 
 
