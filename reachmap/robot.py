@@ -29,7 +29,8 @@ from .kinematics import Chain, Frame, extract_chain, extract_frame
 
 @dataclass(frozen=True)
 class BodyBoxes:
-    """Boxes fixed to the body, used for the view-occlusion test (in B)."""
+    """Boxes fixed to the body, used for the view-occlusion test (in B): the body's fixed
+    collision boxes, and bounding boxes of its other fixed collision shapes."""
 
     names: tuple[str, ...]
     T: np.ndarray  # box frames in B, (nb, 4, 4)
@@ -305,17 +306,36 @@ def _setup_collision_pairs(model: pin.Model, geom: pin.GeometryModel) -> list[tu
     return excluded
 
 
+def bounding_box(shape: coal.CollisionGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """A box that contains a coal shape, in the shape's frame: centre (3,) and half
+    extents (3,) [m]. A box is itself; any other shape (cylinder, sphere, capsule, mesh)
+    gets coal's local axis-aligned bounding box, so an occlusion test against it is
+    conservative (it may call a view hidden that only grazes the box, never the reverse).
+    """
+    if isinstance(shape, coal.Box):
+        return np.zeros(3), np.asarray(shape.halfSide, dtype=float)
+    shape.computeLocalAABB()
+    lo = np.asarray(shape.aabb_local.min_, dtype=float)
+    hi = np.asarray(shape.aabb_local.max_, dtype=float)
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
 def _body_boxes(model: pin.Model, geom: pin.GeometryModel, body_height: float) -> BodyBoxes:
+    """Every collision shape fixed to the body (not the ground slab) as a box in B: boxes
+    as they are, other shapes by their bounding boxes (:func:`bounding_box`)."""
     names, Ts, halves = [], [], []
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     T_B_root = pin.SE3(np.eye(3), np.array([0.0, 0.0, body_height]))
     for o in geom.geometryObjects:
-        if o.parentJoint != 0 or not isinstance(o.geometry, coal.Box) or o.name == GROUND:
+        if o.parentJoint != 0 or o.name == GROUND:
             continue
+        centre, half = bounding_box(o.geometry)
+        T = (T_B_root * data.oMi[0] * o.placement).homogeneous
+        T[:3, 3] += T[:3, :3] @ centre
         names.append(o.name)
-        Ts.append((T_B_root * data.oMi[0] * o.placement).homogeneous)
-        halves.append(np.asarray(o.geometry.halfSide, dtype=float))
+        Ts.append(T)
+        halves.append(half)
     if not names:
         return BodyBoxes((), np.zeros((0, 4, 4)), np.zeros((0, 3)))
     return BodyBoxes(tuple(names), np.array(Ts), np.array(halves))

@@ -396,12 +396,13 @@ class _Checker:
         return ids[-1]
 
     def _boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Body-fixed collision boxes in B, from Pinocchio's geometry placements.
+        """Body-fixed collision shapes in B as boxes, from Pinocchio's geometry placements
+        (other shapes than boxes by their bounding boxes, :func:`reachmap.robot.bounding_box`).
 
         Boxes whose top is at or below the ground (a ground slab) are left out: they
         cannot hide the ground.
         """
-        import coal
+        from .robot import bounding_box
 
         geom = self.robot.geom
         gdata = pin.GeometryData(geom)
@@ -409,9 +410,10 @@ class _Checker:
                                      pin.neutral(self.model))
         Ts, halves = [], []
         for g, o in enumerate(geom.geometryObjects):
-            if o.parentJoint == 0 and isinstance(o.geometry, coal.Box):
+            if o.parentJoint == 0:
+                centre, half = bounding_box(o.geometry)
                 T = (self.T_B_root * gdata.oMg[g]).homogeneous
-                half = np.asarray(o.geometry.halfSide, dtype=float)
+                T[:3, 3] += T[:3, :3] @ centre
                 if T[2, 3] + np.abs(T[2, :3]) @ half <= 1e-9:
                     continue  # entirely below the ground (a ground slab): cannot occlude
                 Ts.append(T)

@@ -253,3 +253,38 @@ def test_collision_caches_follow_the_geometry(spot, rng):
     assert (truth != full).any()
     assert np.array_equal(one.collides(Q), truth)  # pooled
     assert np.array_equal(np.array([one.collides(q[None])[0] for q in Q]), truth)  # serial
+
+
+def test_occlusion_boxes_contain_every_fixed_body_shape(spot, b1):
+    """The view-occlusion test sees every collision shape fixed to the body: boxes as they
+    are, cylinders and spheres (b1_z1's hips, rotors and feet, the Z1's base) by boxes
+    that contain them. Points sampled inside each shape, placed in B by Pinocchio's
+    geometry placements, lie inside its box."""
+    import coal
+
+    rng = np.random.default_rng(5)
+    for r in (spot, b1):
+        gdata = pin.GeometryData(r.geom)
+        data = r.model.createData()
+        pin.updateGeometryPlacements(r.model, data, r.geom, gdata, pin.neutral(r.model))
+        fixed = [(g, o) for g, o in enumerate(r.geom.geometryObjects)
+                 if o.parentJoint == 0 and o.name != "ground"]
+        assert [o.name for _, o in fixed] == list(r.body_boxes.names)
+        kinds = {type(o.geometry).__name__ for _, o in fixed}
+        assert "Cylinder" in kinds
+        for (g, o), T, half in zip(fixed, r.body_boxes.T, r.body_boxes.half, strict=True):
+            s = o.geometry
+            u = rng.uniform(-1.0, 1.0, (500, 3))
+            if isinstance(s, coal.Box):
+                p = u * s.halfSide
+            elif isinstance(s, coal.Cylinder):
+                ang, rho = np.pi * u[:, 0], s.radius * np.sqrt(np.abs(u[:, 1]))
+                p = np.stack([rho * np.cos(ang), rho * np.sin(ang), s.halfLength * u[:, 2]], 1)
+            elif isinstance(s, coal.Sphere):
+                p = s.radius * u / np.maximum(1.0, np.linalg.norm(u, axis=1))[:, None]
+            else:
+                raise AssertionError(f"untested shape {type(s).__name__} of {o.name}")
+            M = gdata.oMg[g]
+            pB = p @ M.rotation.T + M.translation + [0.0, 0.0, r.config.body_height]
+            local = (pB - T[:3, 3]) @ T[:3, :3]
+            assert (np.abs(local) <= half + 1e-12).all(), o.name
