@@ -12,6 +12,8 @@ import argparse
 import statistics
 import time
 
+import numba
+
 from reachmap.build import BuildConfig, build_maps
 from reachmap.config import GridConfig
 from reachmap.robots import load_robot, read_robot
@@ -32,7 +34,9 @@ def main() -> None:
         m = build_maps(robot, src.urdf_text, src.toml_text, src.sha256, cfg)
         dt = time.perf_counter() - t0
         if k == 0:
-            print(f"warm-up run (includes any numba compilation): {dt:.1f} s")
+            print(f"warm-up run (includes any numba compilation): {dt:.1f} s; numba "
+                  f"threading layer {numba.threading_layer()}, {numba.get_num_threads()} "
+                  f"threads")
         else:
             times.append(dt)
             print(f"run {k}: {dt:.1f} s")

@@ -88,7 +88,8 @@ def main() -> None:
     print(f"full-pose DLS, spot_z1 tool frame, {a.n} targets, medians of {a.runs} runs")
     print(f"  python loop over pinocchio : {cp:10.0f} solves/s per core   (success {okp:.1%})")
     print(f"  compiled (numba, 1 thread) : {c1:10.0f} solves/s per core   (success {okc:.1%})")
-    print(f"  compiled (numba, {numba.config.NUMBA_NUM_THREADS} threads): {c2:10.0f} solves/s")
+    print(f"  compiled (numba, {numba.config.NUMBA_NUM_THREADS} threads): {c2:10.0f} solves/s"
+          f"   ({numba.threading_layer()} threading layer)")
     print(f"  ratio compiled/python per core: {c1 / cp:.1f}x   (same-outcome agreement "
           f"{agree:.1%} on {m} targets)")
 
