@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Restart search on more samples of a map's R_o border, disjoint from earlier ones.
+
+    python tools/ro_search_samples.py maps/spot_z1.h5 [--restarts 64] [--sizes 400 800]
+
+The first sample is the one of ``estimate_false_negatives(m, 800, 0, restarts)`` (the R_o
+part of ``benchmarks/validate_default.py --samples 800``). Sample k = 1, 2, ... is drawn
+the same way (spread evenly over the radius layers, random generator seed 1000 + k),
+less every cell of the earlier samples, and searched with
+:func:`reachmap.validate.search_cells` (start seed k). Prints each sample's count and
+95 % Wilson interval, the cells found, and the figures of the new samples together.
+The 2026-12-18 evening figures of ``docs/validation.md`` (0 / 400 and 5 / 800) come from
+this script. It only reads the map.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from reachmap.mapio import load_map  # noqa: E402
+from reachmap.validate import _border, _spread, search_cells, wilson_interval  # noqa: E402
+
+
+def _first_sample(m, layers: list[np.ndarray], n: int) -> set[tuple[int, int, int]]:
+    """The R_o cells of estimate_false_negatives(m, n, seed 0): the same draws."""
+    rng = np.random.default_rng(0)
+    bm = np.argwhere(_border(m.manipulation.feasible))
+    rng.choice(len(bm), size=min(n, len(bm)), replace=False)  # its R_m draw comes first
+    return {(k, int(a), int(b)) for k, c in enumerate(_spread(rng, layers, n)) for a, b in c}
+
+
+def _sample(layers: list[np.ndarray], k: int, n: int,
+            taken: set[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    rng = np.random.default_rng(1000 + k)
+    cells = [(kk, int(a), int(b)) for kk, c in enumerate(_spread(rng, layers, n + 200))
+             for a, b in c if (kk, int(a), int(b)) not in taken]
+    rng.shuffle(cells)
+    return cells[:n]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("map")
+    ap.add_argument("--restarts", type=int, default=64)
+    ap.add_argument("--first", type=int, default=800, help="size of the first sample")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[400, 800],
+                    help="sizes of the new samples")
+    a = ap.parse_args()
+    m = load_map(a.map)
+    o = m.observation
+    layers = [np.argwhere(_border(f)) for f in o.feasible]
+    taken = _first_sample(m, layers, a.first)
+    found = total = 0
+    for k, n in enumerate(a.sizes, start=1):
+        cells = _sample(layers, k, n, taken)
+        taken |= set(cells)
+        rep = search_cells(m, np.zeros((0, 2), np.int64), np.array(cells, np.int64),
+                           restarts=a.restarts, seed=k).observation
+        lo, hi = wilson_interval(rep.found, rep.sampled)
+        print(f"sample {k}: {rep.found} / {rep.sampled} ({100 * lo:.2f}-{100 * hi:.2f} %), "
+              f"{rep.seconds:.0f} s")
+        for kk, i, j in rep.found_cells:
+            print(f"  r {o.r[kk]:.2f} m at ({o.x[i]:.2f}, {o.y[j]:.2f}) m")
+        found += rep.found
+        total += rep.sampled
+    lo, hi = wilson_interval(found, total)
+    print(f"new samples: {found} / {total} = {100 * found / max(total, 1):.2f} % "
+          f"(95 % CI {100 * lo:.2f}-{100 * hi:.2f} %)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
