@@ -1107,6 +1107,16 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
     ck = _checker or _Checker(m)
     rng = np.random.default_rng(seed)
     coll = m.collision_checked if collisions is None else bool(collisions)
+    cm, co, candidates = border_sample(m, samples, rng)
+    return _run_search(m, ck, cm, co, candidates, samples, seed, restarts, coll, rng)
+
+
+def border_sample(m: ReachMap, samples: int, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """The border cells :func:`estimate_false_negatives` searches: ``samples`` R_m cells
+    (i, j) at random, (n, 2), then ``samples`` R_o cells (k, i, j) spread evenly over the
+    radius layers, (n, 3), drawn in that order from ``rng``; and the numbers of border
+    cells of R_m and of R_o (all layers) they were drawn from."""
     bm = np.argwhere(_border(m.manipulation.feasible))
     layers = [np.argwhere(_border(f)) for f in m.observation.feasible]
     cm = bm[rng.choice(len(bm), size=min(samples, len(bm)), replace=False)]
@@ -1114,8 +1124,7 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
     co = np.concatenate([np.column_stack([np.full(len(c), k), c])
                          for k, c in enumerate(picked)]).astype(np.int64) if picked else (
         np.zeros((0, 3), np.int64))
-    return _run_search(m, ck, cm, co, (len(bm), sum(len(c) for c in layers)), samples, seed,
-                       restarts, coll, rng)
+    return cm, co, (len(bm), sum(len(c) for c in layers))
 
 
 def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None = None,

@@ -24,15 +24,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reachmap.mapio import load_map  # noqa: E402
-from reachmap.validate import _border, _spread, search_cells, wilson_interval  # noqa: E402
-
-
-def _first_sample(m, layers: list[np.ndarray], n: int) -> set[tuple[int, int, int]]:
-    """The R_o cells of estimate_false_negatives(m, n, seed 0): the same draws."""
-    rng = np.random.default_rng(0)
-    bm = np.argwhere(_border(m.manipulation.feasible))
-    rng.choice(len(bm), size=min(n, len(bm)), replace=False)  # its R_m draw comes first
-    return {(k, int(a), int(b)) for k, c in enumerate(_spread(rng, layers, n)) for a, b in c}
+from reachmap.validate import (  # noqa: E402
+    _border,
+    _spread,
+    border_sample,
+    search_cells,
+    wilson_interval,
+)
 
 
 def _sample(layers: list[np.ndarray], k: int, n: int,
@@ -55,7 +53,9 @@ def main() -> int:
     m = load_map(a.map)
     o = m.observation
     layers = [np.argwhere(_border(f)) for f in o.feasible]
-    taken = _first_sample(m, layers, a.first)
+    # the R_o cells of estimate_false_negatives(m, a.first, seed 0)
+    taken = {tuple(int(v) for v in c)
+             for c in border_sample(m, a.first, np.random.default_rng(0))[1]}
     found = total = 0
     for k, n in enumerate(a.sizes, start=1):
         cells = _sample(layers, k, n, taken)
