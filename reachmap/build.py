@@ -37,7 +37,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -152,6 +152,9 @@ class BuildConfig:
     mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
     #                      cell of each finished layer whose mirror cell is feasible from
     #                      the mirrored witness, then grow and close the layer again
+    floods: int = 1  # independent builds (flood f from seed + f, on the grid of the first)
+    #                  merged cell by cell (reachmap.merge): each one's border differs a
+    #                  little, and the union misses less; the build takes floods times as long
 
     def __post_init__(self) -> None:
         """Check every field against the type of its default: flags bool, counts and
@@ -186,6 +189,8 @@ class BuildConfig:
                                       f"got {v!r}")
         if self.n_samples < 1:
             raise ConfigError(f"build: n_samples must be >= 1, got {self.n_samples}")
+        if self.floods < 1:
+            raise ConfigError(f"build: floods must be >= 1, got {self.floods}")
 
     def to_dict(self) -> dict:
         """The parameters as JSON values (tuples as lists, so that a dict read back from
@@ -808,16 +813,56 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                checkpoint_dir: str | os.PathLike | None = None) -> ReachMap:
     """Build both maps of ``robot``.
 
+    With ``cfg.floods`` = n > 1, n independent builds (seeds ``cfg.seed`` ... ``cfg.seed +
+    n - 1``, every one on the grid that the first one's forward samples fix) are merged
+    cell by cell (:func:`reachmap.merge.merge_maps`); the first is the build that
+    ``floods`` = 1 makes.
+
     Args:
         robot: the robot model.
         urdf_text, toml_text, robot_sha256: the robot's source texts and their hash, stored
             in the map so that it alone suffices to re-check every witness.
         cfg: build parameters.
         progress: called as ``progress(stage, done, total, info)``; ``done``/``total``
-            count layers (1 + number of radii).
+            count layers (1 + number of radii, times ``floods``).
         checkpoint_dir: folder for per-layer checkpoints; a build restarted with the same
-            folder, robot and config resumes where it stopped.
+            folder, robot and config resumes where it stopped (flood f > 0 in its
+            sub-folder ``flood_f``).
     """
+    if cfg.floods == 1:
+        return _build_one(robot, urdf_text, toml_text, robot_sha256, cfg, progress,
+                          checkpoint_dir)
+    from .merge import merge_maps
+
+    t0 = time.perf_counter()
+    n = cfg.floods
+    parts: list[ReachMap] = []
+    for f in range(n):
+        sub = replace(cfg, floods=1, seed=cfg.seed + f)
+        if f > 0:  # on the first flood's grid (its cell centres, moved a quarter cell
+            # inwards: _grid_axis rounds them outwards to the same centres)
+            x0, x1, y0, y1 = parts[0].extra["extent"]
+            e = 0.25 * cfg.grid.resolution
+            sub = replace(sub, grid=replace(cfg.grid, extent=(x0 + e, x1 - e, y0 + e, y1 - e)))
+        prog = None
+        if progress is not None:
+            def prog(stage: str, done: int, total: int, info: str, f: int = f) -> None:
+                progress(f"flood {f + 1}/{n}, {stage}", done + f * total, n * total, info)
+        ck = None
+        if checkpoint_dir is not None:
+            ck = Path(checkpoint_dir) if f == 0 else Path(checkpoint_dir) / f"flood_{f}"
+        parts.append(_build_one(robot, urdf_text, toml_text, robot_sha256, sub, prog, ck))
+    m = merge_maps(parts)
+    m.config["build"] = cfg.to_dict()
+    m.extra["seconds_total"] = time.perf_counter() - t0
+    m.extra["flood_seeds"] = [cfg.seed + f for f in range(n)]
+    return m
+
+
+def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+               cfg: BuildConfig, progress: ProgressFn | None,
+               checkpoint_dir: str | os.PathLike | None) -> ReachMap:
+    """One build (one flood) of both maps: :func:`build_maps` with ``cfg.floods`` = 1."""
     t_start = time.perf_counter()
     task, cam = robot.config.task, robot.config.camera
     grid = cfg.grid

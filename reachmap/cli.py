@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -127,7 +128,7 @@ def _progress_bar():
 def build_map_file(robot: str, out: Path, resolution: float = 0.01, collision: bool = True,
                    seed: int = 0, samples: int = 200_000, r_min: float = 0.20,
                    r_max: float = 0.30, r_step: float = 0.01, progress: bool = True,
-                   quiet: bool = False):
+                   quiet: bool = False, floods: int = 1):
     """Build and save a map (the work behind ``reachmap build``); returns the ReachMap."""
     from .build import BuildConfig, build_maps
     from .config import GridConfig
@@ -139,7 +140,7 @@ def build_map_file(robot: str, out: Path, resolution: float = 0.01, collision: b
     model = load_robot(src)
     cfg = BuildConfig(grid=GridConfig(resolution=resolution, r_min=r_min, r_max=r_max,
                                       r_step=r_step), collision=collision, seed=seed,
-                      n_samples=samples)
+                      n_samples=samples, floods=floods)
     ckpt = out.with_name(out.name + ".partial")
     cb, close = _progress_bar() if progress else (None, lambda: None)
     try:
@@ -148,9 +149,7 @@ def build_map_file(robot: str, out: Path, resolution: float = 0.01, collision: b
     finally:
         close()
     save_map(m, out)
-    for f in sorted(ckpt.glob("*")):
-        f.unlink()
-    ckpt.rmdir()
+    shutil.rmtree(ckpt, ignore_errors=True)
     if not quiet:
         print(f"wrote {out} in {m.extra['seconds_total']:.1f} s")
     return m
@@ -165,7 +164,8 @@ def cmd_build(a: argparse.Namespace) -> int:
     if a.out is not None and not a.out.strip():
         raise InputError("--out: empty path")
     m = build_map_file(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
-                       a.r_min, a.r_max, a.r_step, progress=not a.no_progress)
+                       a.r_min, a.r_max, a.r_step, progress=not a.no_progress,
+                       floods=a.floods)
     _print_summary(m, out)
     return 0
 
@@ -225,8 +225,11 @@ def _print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
               f"{row['type']}")
     b = s["build"]
     if b:
+        seeds = b.get("flood_seeds")
         print(f"built in {b.get('seconds_total', float('nan')):.1f} s from "
-              f"{b.get('forward_samples', '?')} forward samples")
+              f"{b.get('forward_samples', '?')} forward samples"
+              + (f" (the first of {len(seeds)} builds merged, seeds "
+                 f"{', '.join(str(v) for v in seeds)})" if seeds else ""))
     if b and "mirror_signs" in b:
         signs = b["mirror_signs"]
         used = m.config.get("build", {}).get("mirror", False)
@@ -322,6 +325,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     b.add_argument("--r-min", type=positive_float, default=0.20, help="smallest TROI radius [m]")
     b.add_argument("--r-max", type=positive_float, default=0.30, help="largest TROI radius [m]")
     b.add_argument("--r-step", type=positive_float, default=0.01, help="TROI radius step [m]")
+    b.add_argument("--floods", type=positive_int, default=1,
+                   help="independent builds (seeds SEED, SEED+1, ...) merged cell by cell: "
+                        "a more complete border for FLOODS times the build time")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_build)
 

@@ -106,6 +106,7 @@ KINDS: dict[tuple[str, str], str] = {
     ("build", "--r-step"): "pos_float",
     ("build", "--seed"): "nonneg_int",
     ("build", "--samples"): "pos_int",
+    ("build", "--floods"): "pos_int",
     ("classify", "--r"): "pos_float",
     ("classify", "--offset"): "tuple2",
     ("validate", "--samples"): "nonneg_int",

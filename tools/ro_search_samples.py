@@ -2,6 +2,7 @@
 """Restart search on more samples of a map's R_o border, disjoint from earlier ones.
 
     python tools/ro_search_samples.py maps/spot_z1.h5 [--restarts 64] [--sizes 400 800]
+    python tools/ro_search_samples.py maps/spot_z1.h5 --sizes 400 800 800 --skip 2
 
 The first sample is the one of ``estimate_false_negatives(m, 800, 0, restarts)`` (the R_o
 part of ``benchmarks/validate_default.py --samples 800``). Sample k = 1, 2, ... is drawn
@@ -10,7 +11,8 @@ less every cell of the earlier samples, and searched with
 :func:`reachmap.validate.search_cells` (start seed k). Prints each sample's count and
 95 % Wilson interval, the cells found, and the figures of the new samples together.
 The 2026-12-18 evening figures of ``docs/validation.md`` (0 / 400 and 5 / 800) come from
-this script. It only reads the map.
+this script, and the third (--sizes 400 800 800 --skip 2: the first two are drawn, to
+leave their cells out, but not searched again) of 2026-12-20. It only reads the map.
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ def main() -> int:
     ap.add_argument("--first", type=int, default=800, help="size of the first sample")
     ap.add_argument("--sizes", type=int, nargs="+", default=[400, 800],
                     help="sizes of the new samples")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="draw the first this many new samples but do not search them")
     a = ap.parse_args()
     m = load_map(a.map)
     o = m.observation
@@ -60,6 +64,8 @@ def main() -> int:
     for k, n in enumerate(a.sizes, start=1):
         cells = _sample(layers, k, n, taken)
         taken |= set(cells)
+        if k <= a.skip:
+            continue
         rep = search_cells(m, np.zeros((0, 2), np.int64), np.array(cells, np.int64),
                            restarts=a.restarts, seed=k).observation
         lo, hi = wilson_interval(rep.found, rep.sampled)
