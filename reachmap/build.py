@@ -152,6 +152,18 @@ class BuildConfig:
     mirror: bool = True  # arm symmetric about B's x-z plane (checked by FK): solve every
     #                      cell of each finished layer whose mirror cell is feasible from
     #                      the mirrored witness, then grow and close the layer again
+    cascade_o: bool = True  # after the last passes, the witnesses they added seed the
+    #                         adjacent radii again (down the radii, then up) where they are
+    #                         of another branch than the layer's own witnesses within
+    #                         cascade_window cells (> branch_min_rad in some joint), each layer
+    #                         growing and closing from what it gains: the backward pass ran
+    #                         before them, so a branch one of them finds at one radius
+    #                         reaches the others (b1_z1: the arm over its shoulder, found at
+    #                         r = 0.30 m by the last passes, serves the outer border of all)
+    cascade_window: int = 4  # ... every infeasible cell within this many cells (max
+    #                          norm) of a new witness and on the layer's border, from the
+    #                          nearest distinct ones (the outer border moves outwards by
+    #                          about 3 cells per radius step); then the layer grows from them
     floods: int = 1  # independent builds (flood f from seed + f, on the grid of the first)
     #                  merged cell by cell (reachmap.merge): each one's border differs a
     #                  little, and the union misses less; the build takes floods times as long
@@ -665,6 +677,39 @@ def _witnesses(lay: _Layer, cells: np.ndarray,
         Q[idx, k] = lay.q[ii[f], jj[f]]
         S[idx, k] = lay.quality[ii[f], jj[f]]
     return Q, S
+
+
+def _new_witnesses(after: _Layer, before: _Layer) -> np.ndarray:
+    """Cells (nx, ny) bool whose witness in ``after`` is not the one in ``before``
+    (newly feasible or replaced)."""
+    same = np.all(after.q == before.q, axis=-1)  # NaN (infeasible) is never the same
+    return after.feasible & ~same
+
+
+def _dilate(mask: np.ndarray, w: int) -> np.ndarray:
+    """Cells (nx, ny) bool within ``w`` cells (max norm) of a True cell of ``mask``."""
+    out = mask.copy()
+    for _ in range(w):  # one 3 x 3 step at a time, without wrapping at the edges
+        step = out.copy()
+        step[1:] |= out[:-1]
+        step[:-1] |= out[1:]
+        out = step.copy()
+        out[:, 1:] |= step[:, :-1]
+        out[:, :-1] |= step[:, 1:]
+    return out
+
+
+def _window_seeds(lay: _Layer, cells: np.ndarray, w: int, n: int, tol: float) -> np.ndarray:
+    """Distinct witnesses of ``lay`` within ``w`` cells (max norm) of ``cells`` (m, 2),
+    nearest first (then best quality): (m, n, nq), NaN-padded."""
+    offs = sorted(((di, dj) for di in range(-w, w + 1) for dj in range(-w, w + 1)),
+                  key=lambda o: (o[0] ** 2 + o[1] ** 2, o))
+    Q, S = _witnesses(lay, cells, offs)
+    dist = np.array([math.hypot(*o) for o in offs])
+    score = np.where(np.isfinite(S), -dist[None, :] + 1e-3 * np.tanh(S), -np.inf)
+    top = np.argsort(-score, axis=1, kind="stable")[:, : 4 * n]  # the nearest 4 n first
+    return _distinct(np.take_along_axis(Q, top[:, :, None], axis=1),
+                     np.take_along_axis(score, top, axis=1), n, tol)
 
 
 def _layer_seeds(layers: list[_Layer], cells: np.ndarray, n: int, tol: float) -> np.ndarray:
@@ -1195,6 +1240,19 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         """Close a continued layer with its own solver and no random restarts."""
         fl.close(None, np.zeros((0, nq)))
 
+    def mirror_again(fl: _Flood) -> None:
+        """The mirror pass on a continued layer (a symmetric arm only)."""
+        if jm is not None:
+            _mirror_fill(fl, signs, jm, cfg.collision_retries, lambda: close_again(fl))
+
+    def stage_done(fl: _Flood, name: str, t0: float) -> _Layer:
+        """The finished layer of a continued flood, its time added, checkpointed."""
+        lay = fl.layer
+        lay.seconds += time.perf_counter() - t0
+        if ckpt:
+            _save_stage(ckpt, name, lay)
+        return lay
+
     # ----- R_o backward pass: the layers were grown from the smaller radius up, each
     # from the last one's witnesses at the same cell. Views for neighbouring radii and
     # cells are close in configuration space, so every border cell of r[k] is retried from
@@ -1234,10 +1292,7 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 fl.run()
                 if cfg.backward_close:
                     close_again(fl)
-            lay = fl.layer
-            lay.seconds += time.perf_counter() - t0
-            if ckpt:
-                _save_stage(ckpt, name, lay)
+            lay = stage_done(fl, name, t0)
         layers_o[k] = lay
         report(f"R_o r={radii[k]:.2f} (from the adjacent radii)", total,
                f"{int(lay.feasible.sum())} feasible cells")
@@ -1246,6 +1301,7 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     # cell whose mirror cell is feasible, from its mirrored witness)
     turns = _turn_offsets(layers_o, cfg.turn_joint, cfg.turn_min_rad, cfg.branch_min_rad,
                           cfg.turn_offsets) if cfg.turn_offsets > 0 else np.zeros((0, nq))
+    before_last = list(layers_o)
     for k in range(len(radii)) if jm is not None or cfg.branch_seeds_o > 0 or len(
             turns) else ():
         name = f"observation_last_{k:02d}"
@@ -1269,16 +1325,64 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                 if fl.attempt(cells[has], seeds[has], cfg.collision_retries).any():
                     fl.run()
                     close_again(fl)
-            if jm is not None:
-                _mirror_fill(fl, signs, jm, cfg.collision_retries,
-                             lambda fl=fl: close_again(fl))
-            lay = fl.layer
-            lay.seconds += time.perf_counter() - t0
-            if ckpt:
-                _save_stage(ckpt, name, lay)
+            mirror_again(fl)
+            lay = stage_done(fl, name, t0)
         layers_o[k] = lay
         report(f"R_o r={radii[k]:.2f} (other branches, mirrored)", total,
                f"{int(lay.feasible.sum())} feasible cells")
+
+    # ----- R_o cascade: the witnesses the last passes added, where they are of another
+    # branch than the layer's own nearby, seed the adjacent radius' border cells within
+    # cascade_window cells, down the radii and then up, so that what a layer gains seeds
+    # the next one; each layer that gains grows, closes and is mirrored again
+    cascade = {"seconds": 0.0, "gained": 0}
+    if cfg.cascade_o and len(radii) > 1:
+        t_cascade = time.perf_counter()
+        n_before = sum(int(lay.feasible.sum()) for lay in layers_o)
+        new_w = [_new_witnesses(after, prev) for after, prev in zip(layers_o, before_last,
+                                                                    strict=True)]
+        order = [(k, k + 1) for k in range(len(radii) - 2, -1, -1)] + [
+            (k, k - 1) for k in range(1, len(radii))]
+        for step, (k, src) in enumerate(order):
+            name = f"observation_cascade_{step:02d}"
+            lay = _load_stage(ckpt, name, shape, nq) if ckpt else None
+            if lay is None:
+                t0 = time.perf_counter()
+                fl = continuation(k)
+                fresh = new_w[src]
+                if fresh.any():  # only the new witnesses of another branch than the
+                    # layer's own nearby (the backward pass tried those of the same one)
+                    fc = np.argwhere(fresh)
+                    own = _window_seeds(fl.layer, fc, cfg.cascade_window,
+                                        cfg.cross_layer_seeds, cfg.seed_distinct)
+                    gap = np.nanmin(np.max(np.abs(own - layers_o[src].q[
+                        fc[:, 0], fc[:, 1]][:, None, :]), axis=2), axis=1, initial=np.inf)
+                    fresh = np.zeros_like(fresh)
+                    fresh[fc[:, 0], fc[:, 1]] = ~(gap <= cfg.branch_min_rad)
+                if fresh.any():
+                    only = _Layer(fresh, np.where(fresh[..., None], layers_o[src].q, np.nan),
+                                  np.where(fresh, layers_o[src].quality, -np.inf))
+                    cells = fl.border()  # the layer's border cells near a new witness
+                    cells = cells[_dilate(fresh, cfg.cascade_window)[cells[:, 0], cells[:, 1]]]
+                    seeds = _window_seeds(only, cells, cfg.cascade_window,
+                                          cfg.cross_layer_seeds, cfg.seed_distinct)
+                    has = np.isfinite(seeds[:, :, 0]).any(axis=1)
+                    with fl.solving_with(view_solver(float(radii[k]), cfg.view_iters,
+                                                     cfg.closure_refine_o,
+                                                     cfg.closure_refine_seeds_o,
+                                                     cfg.backward_occlusion_seeds_o)):
+                        gained = fl.attempt(cells[has], seeds[has], cfg.collision_retries)
+                    if gained.any():
+                        fl.run()
+                        close_again(fl)
+                        mirror_again(fl)
+                lay = stage_done(fl, name, t0)
+            new_w[k] |= _new_witnesses(lay, layers_o[k])
+            layers_o[k] = lay
+            report(f"R_o r={radii[k]:.2f} (from r={radii[src]:.2f}'s new witnesses)", total,
+                   f"{int(lay.feasible.sum())} feasible cells")
+        cascade = {"seconds": time.perf_counter() - t_cascade,
+                   "gained": sum(int(lay.feasible.sum()) for lay in layers_o) - n_before}
 
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         qual = np.where(lay.feasible, lay.quality, np.nan)
@@ -1308,6 +1412,7 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         "solves_manipulation": lay_m.solves,
         "solves_observation": [lay.solves for lay in layers_o],
         "forward_samples": int(free.sum()),
+        "cascade_observation": cascade,  # time [s] and R_o cells the cascade added
         "mirror_signs": None if signs is None else [int(v) for v in signs],
         "feasible_touches_grid_border": border,
         "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],

@@ -440,3 +440,70 @@ def _assert_only_adds_valid_views(spot, before, after) -> np.ndarray:
         assert nsv.coverage_margin(T, cam, c, r) >= 0.0
         assert nsv.area_ratio(T, cam, c, r) >= delta
     return added
+
+
+def test_dilate_is_the_square_window_dilation(rng):
+    """_dilate(mask, w) marks every cell within w cells (max norm) of a marked one, with
+    no wrap-around at the grid's edges: brute force over the marked cells."""
+    from reachmap.build import _dilate
+
+    for w in (0, 1, 3):
+        mask = rng.random((13, 9)) < 0.05
+        mask[0, 0] = mask[12, 8] = True  # corners: nothing may wrap to the other side
+        want = np.zeros_like(mask)
+        for i, j in np.argwhere(mask):
+            want[max(i - w, 0): i + w + 1, max(j - w, 0): j + w + 1] = True
+        assert np.array_equal(_dilate(mask, w), want), w
+
+
+def test_window_seeds_are_the_nearest_distinct_witnesses(rng):
+    """_window_seeds returns, per cell, witnesses of the layer within the window, nearest
+    first, pairwise apart by more than tol, and only witnesses of feasible cells."""
+    from reachmap.build import _Layer, _new_witnesses, _window_seeds
+
+    nx, ny, nq, w, n, tol = 15, 12, 3, 3, 4, 0.05
+    feas = rng.random((nx, ny)) < 0.3
+    q = np.where(feas[..., None], rng.uniform(-3, 3, (nx, ny, nq)), np.nan)
+    lay = _Layer(feas, q, np.where(feas, rng.random((nx, ny)), -np.inf))
+    cells = np.argwhere(np.ones((nx, ny), bool))
+    out = _window_seeds(lay, cells, w, n, tol)
+    assert out.shape == (len(cells), n, nq)
+    for (i, j), seeds in zip(cells, out, strict=True):
+        near = sorted((math.hypot(a - i, b - j), -lay.quality[a, b], a, b)
+                      for a, b in np.argwhere(feas) if abs(a - i) <= w and abs(b - j) <= w)
+        want = np.array([q[a, b] for _, _, a, b in near[:n]]).reshape(-1, nq)
+        got = seeds[np.isfinite(seeds[:, 0])]  # random witnesses: all pairwise distinct
+        assert np.array_equal(got, want), (i, j)
+    # _new_witnesses: newly feasible or replaced cells, never an unchanged or infeasible one
+    after = _Layer(feas.copy(), q.copy(), lay.quality.copy())
+    a, b = np.argwhere(feas)[0], np.argwhere(~feas)[0]
+    after.q[tuple(a)] += 0.1
+    after.feasible[tuple(b)] = True
+    after.q[tuple(b)] = 0.0
+    new = _new_witnesses(after, lay)
+    assert new.sum() == 2 and new[tuple(a)] and new[tuple(b)]
+
+
+def test_cascade_only_adds_valid_cells(small_map, spot, spot_source):
+    """The R_o cascade (new witnesses of the last passes seeding the adjacent radii) keeps
+    every cell of a build without it; whatever it adds holds NSV at its cell centre, and
+    the build records its time and cells."""
+    b = small_map.config["build"]
+    assert b["cascade_o"] is True
+    cfg = dict(grid=GridConfig(resolution=0.04, r_min=0.26, r_max=0.30, r_step=0.02))
+    before = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                        BuildConfig(n_samples=b["n_samples"], seed=b["seed"],
+                                    cascade_o=False, **cfg))
+    after = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
+                       BuildConfig(n_samples=b["n_samples"], seed=b["seed"], **cfg))
+    f, g = before.observation.feasible.astype(bool), after.observation.feasible.astype(bool)
+    assert np.all(g >= f)
+    assert after.extra["cascade_observation"]["gained"] == int(g.sum() - f.sum())
+    assert "cascade_observation" in before.extra
+    cam = spot.config.camera
+    o = after.observation
+    for k, i, j in np.argwhere(g & ~f):
+        T = fk_batch(spot.chain, spot.camera, o.q[k, i, j][None])[0]
+        c, r = np.array([o.x[i], o.y[j]]), float(o.r[k])
+        assert nsv.coverage_margin(T, cam, c, r) >= 0.0
+        assert nsv.area_ratio(T, cam, c, r) >= spot.config.task.delta - 1e-9
