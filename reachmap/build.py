@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+from scipy.ndimage import binary_dilation
 
 from . import __version__
 from .config import GridConfig
@@ -688,15 +689,7 @@ def _new_witnesses(after: _Layer, before: _Layer) -> np.ndarray:
 
 def _dilate(mask: np.ndarray, w: int) -> np.ndarray:
     """Cells (nx, ny) bool within ``w`` cells (max norm) of a True cell of ``mask``."""
-    out = mask.copy()
-    for _ in range(w):  # one 3 x 3 step at a time, without wrapping at the edges
-        step = out.copy()
-        step[1:] |= out[:-1]
-        step[:-1] |= out[1:]
-        out = step.copy()
-        out[:, 1:] |= step[:, :-1]
-        out[:, :-1] |= step[:, 1:]
-    return out
+    return binary_dilation(mask, structure=np.ones((2 * w + 1, 2 * w + 1), bool))
 
 
 def _window_seeds(lay: _Layer, cells: np.ndarray, w: int, n: int, tol: float) -> np.ndarray:
@@ -1240,6 +1233,12 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         """Close a continued layer with its own solver and no random restarts."""
         fl.close(None, np.zeros((0, nq)))
 
+    def adjacent_solver(r: float) -> Callable[[np.ndarray, np.ndarray], IKResult]:
+        """The solver of retries from other layers' witnesses (backward pass, cascade):
+        the closures' refinement, with more hidden views refined per cell."""
+        return view_solver(r, cfg.view_iters, cfg.closure_refine_o, cfg.closure_refine_seeds_o,
+                           cfg.backward_occlusion_seeds_o)
+
     def mirror_again(fl: _Flood) -> None:
         """The mirror pass on a continued layer (a symmetric arm only)."""
         if jm is not None:
@@ -1279,9 +1278,7 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                     seeds = np.concatenate([seeds, _layer_seeds(
                         [fl.layer], cells, cfg.backward_same_layer, cfg.seed_distinct)], 1)
                 has = np.isfinite(seeds[:, :, 0]).any(axis=1)
-                with fl.solving_with(view_solver(r, cfg.view_iters, cfg.closure_refine_o,
-                                                 cfg.closure_refine_seeds_o,
-                                                 cfg.backward_occlusion_seeds_o)):
+                with fl.solving_with(adjacent_solver(r)):
                     fl.attempt(cells[has], seeds[has], cfg.collision_retries)
             if k + 1 < len(radii):
                 # cells further out, feasible at r[k+1]: from that witness
@@ -1367,10 +1364,7 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
                     seeds = _window_seeds(only, cells, cfg.cascade_window,
                                           cfg.cross_layer_seeds, cfg.seed_distinct)
                     has = np.isfinite(seeds[:, :, 0]).any(axis=1)
-                    with fl.solving_with(view_solver(float(radii[k]), cfg.view_iters,
-                                                     cfg.closure_refine_o,
-                                                     cfg.closure_refine_seeds_o,
-                                                     cfg.backward_occlusion_seeds_o)):
+                    with fl.solving_with(adjacent_solver(float(radii[k]))):
                         gained = fl.attempt(cells[has], seeds[has], cfg.collision_retries)
                     if gained.any():
                         fl.run()
