@@ -3,7 +3,9 @@
     python benchmarks/bench_build.py [--runs 3] [--resolution 0.01]
 
 The first run in a fresh environment also compiles the numba kernels (cached on disk
-afterwards); it is reported separately and left out of the median.
+afterwards); it is reported separately and left out of the median. The last run's time
+and cells per pipeline stage are printed too (the weights of the progress bar,
+``Stage.cost`` in reachmap/builder/_pipeline.py).
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ import time
 
 import numba
 
-from reachmap.build import BuildConfig, build_maps
+from reachmap.builder import BuildConfig, build_maps
 from reachmap.config import GridConfig
-from reachmap.robots import load_robot, read_robot
+from reachmap.model.registry import load_robot, read_robot
 
 
 def main() -> None:
@@ -40,6 +42,10 @@ def main() -> None:
         else:
             times.append(dt)
             print(f"run {k}: {dt:.1f} s")
+    for st in m.extra["stages"]:  # the last run's stages (the progress bar's weights)
+        n = len(st["seconds_layers"])
+        print(f"  {st['stage']:<20} {st['seconds']:7.1f} s over {n} layer(s), "
+              f"+{st['gained']} cells {st['gained_by_pass']}")
     med = statistics.median(times)
     print(f"{a.robot} maps at {100 * a.resolution:g} cm: median {med:.1f} s over {a.runs} runs "
           f"(target <= 120 s); grid {m.manipulation.feasible.shape}, "

@@ -21,9 +21,9 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from reachmap.ik import solve_pose_batch
-from reachmap.kinematics import fk_batch
-from reachmap.robots import load_robot
+from reachmap.ik._solvers import solve_pose_batch
+from reachmap.model.kinematics import fk_batch
+from reachmap.model.registry import load_robot
 
 
 def python_dls(robot, fid, T_target, q0, max_iter=100, tol=1e-4, lam=1e-3):

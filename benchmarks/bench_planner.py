@@ -6,8 +6,9 @@ Usage::
     python benchmarks/bench_planner.py --map maps/robot.h5  # rings and a real map
     python benchmarks/bench_planner.py --n 200 --workers 2
 
-Prints medians. Targets (issue 5): >= 2e7 map lookups/s/core for the evaluator, and the
-whole study (N = 1000 x 5 path lengths x 3 planners) on maps in <= 60 s on 2 cores.
+Prints medians. Targets (issues 5 and 21): >= 2e7 map lookups/s/core for the evaluator, and
+the whole study (N = 1000 x 5 path lengths x 3 planners) on maps in <= 60 s on 2 cores
+(``--workers 0``, the default here: one worker process per usable core).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from reachmap.planning.expectation import _p_kernel  # noqa: E402
 from reachmap.planning.regions import MapRegions, Regions  # noqa: E402
 from reachmap.planning.study import (  # noqa: E402
     StudyConfig,
+    auto_workers,
     default_rings,
     make_scenarios,
     place,
@@ -47,11 +49,12 @@ def lookups_per_second(regions: Regions, threads: int, repeats: int = 7) -> floa
     old = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        _p_kernel(spec, poses[:16], 0.0, 0.0, nodes)
+        kern = _p_kernel.parallel
+        kern(spec, poses[:16], 0.0, 0.0, nodes)
         rates = []
         for _ in range(repeats):
             t = time.perf_counter()
-            _p_kernel(spec, poses, 0.0, 0.0, nodes)
+            kern(spec, poses, 0.0, 0.0, nodes)
             rates.append(len(poses) * len(nodes) / (time.perf_counter() - t))
     finally:
         numba.set_num_threads(old)
@@ -78,16 +81,17 @@ def plan_times(regions: Regions, n: int = 200) -> tuple[list[float], list[float]
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--map", help="HDF5 map (reachmap.mapio.load_map); default: synthetic")
+    ap.add_argument("--map", help="HDF5 map (reachmap.io.hdf5.load_map); default: synthetic")
     ap.add_argument("--no-synthetic", action="store_true", help="skip the synthetic map")
     ap.add_argument("--n", type=int, default=1000, help="TROIs of the study (default 1000)")
-    ap.add_argument("--workers", type=int, default=2, help="study worker processes")
+    ap.add_argument("--workers", type=int, default=0,
+                    help="study worker processes (default 0: one per usable core)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
     cases: list[tuple[str, Regions]] = [("rings", default_rings())]
     if args.map:
-        from reachmap.mapio import load_map
+        from reachmap.io.hdf5 import load_map
 
         cases.append(("map", MapRegions(load_map(args.map))))
     elif not args.no_synthetic:
@@ -117,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
               f"p90 {rep['capm_plan_p90_ms']:.2f} ms (known TROI radius); "
               f"{rep['capm_plan_new_troi_median_ms']:.2f} ms with a new radius (p grid)")
         print(f"[{name}] study N={args.n} x {len(res.path_lengths)} lengths x 3 planners: "
-              f"{wall:.1f} s with {args.workers} worker(s)")
+              f"{wall:.1f} s with {args.workers or auto_workers()} worker(s); load average "
+              f"now {os.getloadavg()[0]:.1f}")
         print(res.table())
     if args.json:
         print(json.dumps(report, indent=2))

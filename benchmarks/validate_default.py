@@ -2,9 +2,9 @@
 """Validate the default maps (maps/spot_z1.h5): witness re-check and false-negative rate.
 
 Builds the map with the CLI (``python cli.py build``) if the file is missing, then runs
-:func:`reachmap.validate.recheck_witnesses` (with the extra dense occlusion test),
-:func:`reachmap.validate.estimate_false_negatives` and
-:func:`reachmap.validate.estimate_search_power`, and prints the figures quoted in
+:func:`reachmap.analysis.validate.recheck_witnesses` (with the extra dense occlusion test),
+:func:`reachmap.analysis.validate.estimate_false_negatives` and
+:func:`reachmap.analysis.validate.estimate_search_power`, and prints the figures quoted in
 ``docs/validation.md``. Not a test: it takes minutes.
 
 Usage::
@@ -16,11 +16,11 @@ Usage::
 ``--cross-seeds`` also builds the same robot with other build seeds (``cli.py build
 --seed N``, into a temporary folder, about 2 minutes each) and counts the border cells of
 the map that those builds solved, their witnesses re-checked
-(:func:`reachmap.validate.cross_check_border`): a stronger lower bound on the false
+(:func:`reachmap.analysis.validate.cross_check_border`): a stronger lower bound on the false
 negatives than the restart search, which seldom finds the cells the builder misses.
 ``--against`` uses finished maps of other builds instead. ``--sensitivity N`` then runs
 the restart search (``--restarts``) on the cells those builds solved (all R_m ones, N of
-the R_o ones; :func:`reachmap.validate.search_cells`): the share it finds is its
+the R_o ones; :func:`reachmap.analysis.validate.search_cells`): the share it finds is its
 sensitivity on the builder's real misses, and the union share times it estimates what a
 restart search of that size reports.
 
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run([sys.executable, str(REPO / "cli.py"), "build", "--out", str(path)],
                        check=True, cwd=REPO)
 
-    from reachmap import validate as V
-    from reachmap.mapio import load_map
+    from reachmap.analysis import validate as V
+    from reachmap.io.hdf5 import load_map
 
     t0 = time.perf_counter()
     m = load_map(path)

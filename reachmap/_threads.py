@@ -1,13 +1,12 @@
-"""numba's threading layer: let numba find pip's TBB, so that the IK kernels balance.
+"""numba's threading layer: let numba find pip's TBB, for the ``prange`` kernels.
 
-The batch IK kernels run one ``prange`` iteration per target, and the cost of a target
-varies by orders of magnitude (one seed that converges at once, or a max-min refinement
-from every seed). numba's OpenMP and workqueue layers hand each thread one contiguous block
-of iterations, whatever the chunk size, so one thread idles while the other finishes its
-block. The TBB layer schedules the chunks by work stealing, and the IK wrappers launch
-their kernels with a chunk size of 1 (:data:`reachmap.ik.CHUNK`): on the 2-core machine the
-default maps build about 14 % faster. The maps are bitwise the same: every iteration
-writes only its own outputs, so the schedule cannot change a result.
+The batch IK kernels are serial ``nogil`` kernels run on numba's thread count by
+:func:`reachmap.model.kinematics.run_rows` (Python threads taking interleaved pieces of a
+batch), so they no longer depend on the threading layer. The builder's and the planner's
+``prange`` kernels do: numba's OpenMP and workqueue layers hand each thread one contiguous
+block of iterations, whatever their cost, while the TBB layer schedules them by work
+stealing. Results are bitwise the same under every layer: every iteration writes only its
+own outputs.
 
 numba selects TBB by itself when it can load ``libtbb.so.12``, but pip's ``tbb`` wheel puts
 that library in ``<prefix>/lib``, where the dynamic loader does not look in a virtual

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from reachmap.errors import ConfigError
 
 
 def _number(d: dict[str, Any], key: str, where: str, *, lo: float | None = None,

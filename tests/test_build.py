@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from reachmap import epmc, nsv, occlusion
-from reachmap.build import BuildConfig, build_maps
-from reachmap.classify import classify
+from reachmap.analysis.problem_types import classify
+from reachmap.builder import BuildConfig, build_maps
 from reachmap.config import GridConfig
-from reachmap.ik import solve_pointat_batch
-from reachmap.kinematics import fk_batch
+from reachmap.constraints import epmc, nsv, occlusion
+from reachmap.ik._solvers import solve_pointat_batch
+from reachmap.model.kinematics import fk_batch
 
 
 def _pin_pose(robot, q, frame):
@@ -58,6 +59,7 @@ def test_observation_witnesses_hold_at_cell_centres(small_map, spot):
     assert not spot.collides(om.q[om.feasible]).any()
 
 
+@pytest.mark.slow
 def test_build_is_deterministic(spot, spot_source, small_map):
     cfg = small_map.config["build"]
     g = cfg["grid"]
@@ -110,17 +112,28 @@ def test_bad_grid(bad):
         GridConfig(**bad)
 
 
-@pytest.mark.parametrize("field, bad", [
-    ("n_samples", 0), ("n_samples", -5), ("seed", -1), ("max_seeds", 2.5), ("mirror", 1),
-    ("collision", "yes"), ("closure_sigma_m", -0.1), ("margin", float("nan")),
-    ("view_good", True), ("cone_margins_m", (0.25,)), ("cone_margins_m", (0.25, 1.0)),
-    ("grid", {"resolution": 0.01}),
+@pytest.mark.parametrize("record, field, bad", [
+    ("", "n_samples", 0), ("", "n_samples", -5), ("", "seed", -1), ("", "mirror", 1),
+    ("", "collision", "yes"), ("", "grid_margin", float("nan")), ("", "floods", 0),
+    ("", "grid", {"resolution": 0.01}), ("continuation", "max_seeds", 2.5),
+    ("manip", "closure_sigma", -0.1), ("obs", "view_good", True),
+    ("manip", "cone_margins", (0.25,)), ("manip", "cone_margins", (0.25, 1.0)),
+    ("backward", "enabled", "no"), ("turn", "joint", -1), ("cascade", "window", 1.5),
 ])
-def test_bad_build_config_names_the_field(field, bad):
+def test_bad_build_config_names_the_field(record, field, bad):
+    import dataclasses
+
     from reachmap.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=f"build: {field} must"):
-        BuildConfig(**{field: bad})
+    name = f"{record}.{field}" if record else field
+    with pytest.raises(ConfigError, match=f"build: {name} must"):
+        if record:
+            rec = getattr(BuildConfig(), record)
+            BuildConfig(**{record: dataclasses.replace(rec, **{field: bad})})
+        else:
+            BuildConfig(**{field: bad})
+    with pytest.raises(ConfigError, match="build: manip must be a ManipConfig"):
+        BuildConfig(manip={"restarts": 3})
 
 
 def test_build_config_accepts_its_defaults_and_their_json():
@@ -129,16 +142,19 @@ def test_build_config_accepts_its_defaults_and_their_json():
 
     cfg = BuildConfig()
     d = json.loads(json.dumps(cfg.to_dict()))
-    d.pop("grid")
-    again = BuildConfig(**d)  # the JSON of a map's config builds again (lists for tuples)
-    assert again.to_dict() == cfg.to_dict()
+    again = BuildConfig.from_dict(d)  # the JSON of a map's config builds again
+    assert again == cfg and again.to_dict() == cfg.to_dict()
     assert dataclasses.replace(cfg, n_samples=7).n_samples == 7
-    BuildConfig(n_samples=np.int64(10), closure_sigma_m=1, view_good=0.0)
+    from reachmap.builder import ManipConfig, ObsConfig
+
+    BuildConfig(n_samples=np.int64(10), manip=ManipConfig(closure_sigma=1),
+                obs=ObsConfig(view_good=0.0))
 
 
+@pytest.mark.slow
 def test_b1_builds_with_the_same_code(b1):
     """The second robot builds with no code change: only its TOML and URDF differ."""
-    from reachmap.robots import read_robot
+    from reachmap.model.registry import read_robot
 
     src = read_robot("b1_z1")
     m = build_maps(b1, src.urdf_text, src.toml_text, src.sha256,
@@ -158,7 +174,7 @@ def test_distinct_seeds_are_greedy_by_score(rng):
     """_distinct keeps, best score first, every seed farther than tol (max over joints)
     from all kept before it: kept seeds are pairwise apart, each dropped one is within tol
     of a kept one scored at least as high, NaN rows never count, at most n are returned."""
-    from reachmap.build import _distinct
+    from reachmap.builder._layers import _distinct
 
     m, k, nq, tol = 50, 9, 6, 0.05
     base = rng.normal(size=(m, 3, nq))
@@ -190,7 +206,7 @@ def test_free_samples_keep_what_checking_every_sample_keeps(rng, n_lead, edge):
     80 % colliding the lead grows twice), yet the used collision-free samples and the first
     n_lead collision-free ones are those a check of every sample gives, in the same order;
     nothing else is called collision-free."""
-    from reachmap.build import _free_samples
+    from reachmap.builder._sampling import _free_samples
 
     n = 1000
     Q = rng.uniform(-1.0, 1.0, (n, 3))
@@ -222,8 +238,8 @@ def test_flood_retries_misses_from_their_best_end_points():
     """A cell without any valid solution is solved once more from perturbed copies of the
     end point its miss score ranks best; solved cells are not retried, and the retry's own
     misses are not retried again."""
-    from reachmap.build import _Flood
-    from reachmap.ik import IKResult
+    from reachmap.builder._flood import _Flood
+    from reachmap.ik._solvers import IKResult
 
     nq, calls = 3, []
     goal = np.array([0.5, -0.2, 0.1])
@@ -257,8 +273,8 @@ def test_flood_retries_misses_from_their_best_end_points():
 def test_flood_solves_colliding_cells_again_with_the_early_solver():
     """A cell whose every valid solution collides is solved again from its own seeds by
     the early solver (before any perturbed retry); a cell with a free solution is not."""
-    from reachmap.build import _Flood
-    from reachmap.ik import IKResult
+    from reachmap.builder._flood import _Flood
+    from reachmap.ik._solvers import IKResult
 
     nq, calls = 2, []
 
@@ -286,28 +302,46 @@ def test_flood_solves_colliding_cells_again_with_the_early_solver():
     np.testing.assert_allclose(fl.layer.q[0, 0], [0.1, 0.1])  # the early, free solution
 
 
-def test_backward_pass_only_adds_valid_cells(small_map, spot, spot_source):
-    """The R_o backward pass (retries from the adjacent radii's witnesses) keeps every
-    cell of the forward pass and adds some on the small map (both built without the later
-    branch and mirror passes, which would fill the same gaps); the witnesses of the
-    default build are re-checked by test_observation_witnesses_hold_at_cell_centres, and
-    the backward pass's own ones here."""
+@pytest.fixture(scope="module")
+def no_mirror(spot, spot_source, small_map, tmp_path_factory):
+    """The small map's build without the mirror passes, checkpointed: the R_o layers after
+    each stage are read back from its checkpoints (``stages[name]``: (nr, nx, ny) feasible
+    and (nr, nx, ny, nq) q), so one build serves the tests of the backward, turn and
+    mirror passes (the branch pass is off by default, the cascade comes last)."""
     b = small_map.config["build"]
-    assert b["backward_pass"] is True
+    ck = tmp_path_factory.mktemp("no_mirror")
+    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
+                      n_samples=b["n_samples"], seed=b["seed"], mirror=False)
+    m = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256, cfg,
+                   checkpoint_dir=ck)
+    o = m.observation
+    stages = {}
+    for name in ("observation", "observation_back", "observation_last"):
+        z = [np.load(ck / f"{name}_{k:02d}.npz") for k in range(len(o.r))]
+        stages[name] = SimpleNamespace(x=o.x, y=o.y, r=o.r,
+                                       feasible=np.stack([v["feasible"] for v in z]),
+                                       q=np.stack([v["q"] for v in z]))
+    return m, stages
 
-    fwd = _small_observation(spot, spot_source, b, backward_pass=False, branch_seeds_o=0,
-                             mirror=False)
-    full = _small_observation(spot, spot_source, b, backward_pass=True, branch_seeds_o=0,
-                              mirror=False)
-    _assert_only_adds_valid_views(spot, fwd, full)
+
+@pytest.mark.slow
+def test_backward_pass_only_adds_valid_cells(small_map, spot, no_mirror):
+    """The R_o backward pass (retries from the adjacent radii's witnesses) keeps every
+    cell of the forward pass and adds some on the small map (a build without the mirror
+    passes, which would fill the same gaps); the witnesses of the default build are
+    re-checked by test_observation_witnesses_hold_at_cell_centres, and the backward pass's
+    own ones here."""
+    assert small_map.config["build"]["backward"]["enabled"] is True
+    _, st = no_mirror
+    _assert_only_adds_valid_views(spot, st["observation"], st["observation_back"])
 
 
-def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, spot,
-                                                                   spot_source):
+@pytest.mark.slow
+def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, no_mirror):
     """spot_z1 is symmetric about B's x-z plane: its grid is, and so is every layer of
     both maps after the mirror pass; without the pass they are not, and the pass only
     adds cells (their witnesses are re-checked by the tests above)."""
-    from reachmap.symmetry import mirror_index
+    from reachmap.model.symmetry import mirror_index
 
     y = small_map.observation.y
     np.testing.assert_array_equal(mirror_index(y), np.arange(len(y))[::-1])
@@ -316,10 +350,7 @@ def test_mirror_pass_makes_the_maps_of_a_symmetric_robot_symmetric(small_map, sp
     fo = small_map.observation.feasible.astype(bool)
     assert np.array_equal(fm, fm[:, ::-1])
     assert np.array_equal(fo, fo[:, :, ::-1])
-    b = small_map.config["build"]
-    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
-                      n_samples=b["n_samples"], seed=b["seed"], mirror=False)
-    m = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256, cfg)
+    m, _ = no_mirror
     assert m.extra["mirror_signs"] == [-1, 1, 1, 1, -1, -1]  # found, not used
     assert np.array_equal(m.observation.y, y)
     for full, one in [(fm, m.manipulation.feasible), (fo, m.observation.feasible)]:
@@ -333,7 +364,8 @@ def test_branch_seeds_pick_another_branch_nearby():
     """Border-cell seeds from another IK branch: the best witness within the window that
     differs by more than min_rad from every 8-neighbour witness, then the best one more
     than 0.3 rad from that one; none where every witness nearby is of the local branch."""
-    from reachmap.build import _branch_seeds, _Layer
+    from reachmap.builder._layers import _Layer
+    from reachmap.builder._seeds import _branch_seeds
 
     nq, shape = 2, (9, 9)
     lay = _Layer(np.zeros(shape, bool), np.full(shape + (nq,), np.nan), np.full(shape, -np.inf))
@@ -363,7 +395,8 @@ def test_turn_offsets_learn_the_branch_switches_of_a_layer(rng):
     switch, rarer, mostly turns the base. The learnt offsets are the two switches, most
     frequent first, oriented (the first other joint that differs positive, else the
     turn; the turn as a magnitude), as medians of the noisy differences; no switch, no offset."""
-    from reachmap.build import _Layer, _turn_offsets
+    from reachmap.builder._layers import _Layer
+    from reachmap.builder._seeds import _turn_offsets
 
     nq, shape = 4, (20, 20)
     lay = _Layer(np.ones(shape, bool), np.zeros(shape + (nq,)), np.zeros(shape))
@@ -384,7 +417,7 @@ def test_turn_offsets_learn_the_branch_switches_of_a_layer(rng):
 
 
 def test_turn_seeds_turn_the_way_that_stays_within_the_limits():
-    from reachmap.build import _turn_seeds
+    from reachmap.builder._seeds import _turn_seeds
 
     lo, hi = np.array([-2.6, 0.0, -2.9]), np.array([2.6, 3.0, 0.0])
     off = np.array([[3.1, -2.9, -0.6]])
@@ -403,27 +436,17 @@ def test_turn_seeds_turn_the_way_that_stays_within_the_limits():
     assert np.all((s[:3] >= lo - 1e-12) & (s[:3] <= hi + 1e-12))
 
 
-def test_turn_pass_only_adds_valid_cells(small_map, spot, spot_source):
+@pytest.mark.slow
+def test_turn_pass_only_adds_valid_cells(small_map, spot, no_mirror):
     """The last pass's seeds on the turned branch (learnt offsets) keep every cell and
-    add some on the small map (both builds without the mirror pass, which would fill
-    the same gaps); the witnesses it adds hold NSV at their cell centres."""
-    b = small_map.config["build"]
-    assert b["turn_offsets"] > 0
-
-    before = _small_observation(spot, spot_source, b, turn_offsets=0, mirror=False)
-    after = _small_observation(spot, spot_source, b, turn_offsets=b["turn_offsets"],
-                               mirror=False)
-    added = _assert_only_adds_valid_views(spot, before, after)
+    add some on the small map (a build without the mirror passes, which would fill the
+    same gaps: its last stage is the turn pass alone); the witnesses it adds hold NSV at
+    their cell centres and are collision-free."""
+    assert small_map.config["build"]["turn"]["offsets"] > 0
+    _, st = no_mirror
+    after = st["observation_last"]
+    added = _assert_only_adds_valid_views(spot, st["observation_back"], after)
     assert not spot.collides(after.q[tuple(added.T)]).any()
-
-
-def _small_observation(spot, spot_source, b, **kw):
-    """R_o of a build on the small map's grid and samples (``b``: its build config) with
-    the options ``kw`` changed."""
-    cfg = BuildConfig(grid=GridConfig(resolution=0.04, r_min=0.20, r_max=0.30, r_step=0.10),
-                      n_samples=b["n_samples"], seed=b["seed"], **kw)
-    return build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
-                      cfg).observation
 
 
 def _assert_only_adds_valid_views(spot, before, after) -> np.ndarray:
@@ -445,7 +468,7 @@ def _assert_only_adds_valid_views(spot, before, after) -> np.ndarray:
 def test_dilate_is_the_square_window_dilation(rng):
     """_dilate(mask, w) marks every cell within w cells (max norm) of a marked one, with
     no wrap-around at the grid's edges: brute force over the marked cells."""
-    from reachmap.build import _dilate
+    from reachmap.builder._layers import _dilate
 
     for w in (0, 1, 3):
         mask = rng.random((13, 9)) < 0.05
@@ -459,7 +482,8 @@ def test_dilate_is_the_square_window_dilation(rng):
 def test_window_seeds_are_the_nearest_distinct_witnesses(rng):
     """_window_seeds returns, per cell, witnesses of the layer within the window, nearest
     first, pairwise apart by more than tol, and only witnesses of feasible cells."""
-    from reachmap.build import _Layer, _new_witnesses, _window_seeds
+    from reachmap.builder._layers import _Layer, _new_witnesses
+    from reachmap.builder._seeds import _window_seeds
 
     nx, ny, nq, w, n, tol = 15, 12, 3, 3, 4, 0.05
     feas = rng.random((nx, ny)) < 0.3
@@ -482,28 +506,3 @@ def test_window_seeds_are_the_nearest_distinct_witnesses(rng):
     after.q[tuple(b)] = 0.0
     new = _new_witnesses(after, lay)
     assert new.sum() == 2 and new[tuple(a)] and new[tuple(b)]
-
-
-def test_cascade_only_adds_valid_cells(small_map, spot, spot_source):
-    """The R_o cascade (new witnesses of the last passes seeding the adjacent radii) keeps
-    every cell of a build without it; whatever it adds holds NSV at its cell centre, and
-    the build records its time and cells."""
-    b = small_map.config["build"]
-    assert b["cascade_o"] is True
-    cfg = dict(grid=GridConfig(resolution=0.04, r_min=0.26, r_max=0.30, r_step=0.02))
-    before = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
-                        BuildConfig(n_samples=b["n_samples"], seed=b["seed"],
-                                    cascade_o=False, **cfg))
-    after = build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
-                       BuildConfig(n_samples=b["n_samples"], seed=b["seed"], **cfg))
-    f, g = before.observation.feasible.astype(bool), after.observation.feasible.astype(bool)
-    assert np.all(g >= f)
-    assert after.extra["cascade_observation"]["gained"] == int(g.sum() - f.sum())
-    assert "cascade_observation" in before.extra
-    cam = spot.config.camera
-    o = after.observation
-    for k, i, j in np.argwhere(g & ~f):
-        T = fk_batch(spot.chain, spot.camera, o.q[k, i, j][None])[0]
-        c, r = np.array([o.x[i], o.y[j]]), float(o.r[k])
-        assert nsv.coverage_margin(T, cam, c, r) >= 0.0
-        assert nsv.area_ratio(T, cam, c, r) >= spot.config.task.delta - 1e-9

@@ -7,10 +7,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from reachmap import nsv, occlusion
-from reachmap.clearance import _arm_clearance, _point_box_distance
-from reachmap.ik import solve_view_clear_batch
-from reachmap.kinematics import _fk, fk_batch
+from reachmap.constraints import nsv, occlusion
+from reachmap.ik._solvers import solve_view_clear_batch
+from reachmap.model.clearance import _arm_clearance, _point_box_distance
+from reachmap.model.kinematics import _fk, fk_batch
 
 
 def _clearance(robot, q, cap=1.0):
@@ -99,6 +99,7 @@ def test_clearance_is_conservative_and_its_gradient_exact(spot, rng):
     assert n_pos > 1000 and n_hit > 20 and n_grad >= 20
 
 
+@pytest.mark.slow
 def test_clear_solver_frees_colliding_views(spot, rng):
     """Views that hold NSV, unhidden, but collide with the body (random configurations,
     the disc where the optical axis meets the ground): the clearance solver frees most;
@@ -140,7 +141,7 @@ def test_clear_solver_frees_colliding_views(spot, rng):
         assert nsv.area_ratio(Tc, cam, c, r) >= delta - 1e-9
         assert not occlusion.view_blocked(Tc[:3, 3], c, r, bb.T, bb.half, 128)
         assert res.quality[i, 0] == pytest.approx(min(
-            res.aux[i, 0, 0] / r, (res.aux[i, 0, 1] - delta) / delta,
+            res.coverage_margin[i, 0] / r, (res.area_ratio[i, 0] - delta) / delta,
             float(np.min(np.minimum(q - spot.chain.lower, spot.chain.upper - q)
                          / (0.5 * (spot.chain.upper - spot.chain.lower))))), abs=1e-9)
 
@@ -151,8 +152,8 @@ def test_clear_pointat_solver_frees_colliding_solutions(spot, rng):
     clearance (its max-min starts with the clearance as the least margin) and frees
     some; every one it returns as ok holds EPMC at its target (Pinocchio FK) within the
     joint limits."""
-    from reachmap import epmc
-    from reachmap.ik import solve_pointat_clear_batch
+    from reachmap.constraints import epmc
+    from reachmap.ik._solvers import solve_pointat_clear_batch
 
     task = spot.config.task
     dmid = 0.5 * (task.eps_min + task.eps_max)

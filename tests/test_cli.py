@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from reachmap.cli import main
+from reachmap.cli._main import main
 
 
 def _run(args, capsys):
@@ -83,7 +83,7 @@ def test_info_flags_a_map_checked_with_contacts_off(small_map, tmp_path, capsys)
     """A map without ``collision_model.contacts`` (built before the coal contacts fix)."""
     import dataclasses
 
-    from reachmap.mapio import save_map
+    from reachmap.io.hdf5 import save_map
 
     cfg = json.loads(json.dumps(small_map.config))
     del cfg["collision_model"]["contacts"]
@@ -106,6 +106,7 @@ def test_info_on_garbage_file(tmp_path, capsys):
     assert code == 2 and str(p) in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.subprocess
 def test_top_level_cli_script_and_help():
     for cmd in ([sys.executable, "cli.py", "--help"], [sys.executable, "-m", "reachmap", "build",
                                                         "--help"]):
@@ -115,7 +116,7 @@ def test_top_level_cli_script_and_help():
 
 _INTERRUPT = """
 import sys
-import reachmap.cli as c
+import reachmap.cli._main as c
 
 class Half:  # like a half-built llvmlite object after a Ctrl-C during compilation
     def __del__(self):
@@ -138,6 +139,7 @@ sys.exit(rc)
 """
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("module", ["llvmlite.binding.ffi", "somewhere.else"])
 def test_interrupt_is_one_line_despite_llvmlite_finalisers(module):
     r = subprocess.run([sys.executable, "-c", _INTERRUPT, module], capture_output=True,
@@ -148,3 +150,79 @@ def test_interrupt_is_one_line_despite_llvmlite_finalisers(module):
         assert lines == ["reachmap: interrupted"]
     else:  # other failing finalisers are still reported
         assert lines[0] == "reachmap: interrupted" and "Exception ignored" in r.stderr
+
+
+# ------------------------------------------------------------ output a person can read
+P_WORDS = "probability that the MPOI is reachable from k1 without moving the body"
+
+
+def test_demo_speaks_plain_words_first(small_map_file, capsys):
+    code, out, err = _run(["demo", "--map", str(small_map_file)], capsys)
+    assert code == 0, err
+    # announcements come before the waits they announce
+    assert out.index("loading the map") < out.index("R_m (EPMC) feasible area")
+    assert out.index("planning the example") < out.index("c CAPM")
+    assert "planned in" in out
+    # what the maps and the problem type mean
+    assert "R_o (observation map): where the body can stand" in out
+    assert "Type II" in out and "neither contains the other" in out
+    # p, the energy and its unit, in words, then the symbols
+    assert f"p(k1): the {P_WORDS}" in out
+    assert "1 per body move plus 2 (gamma) per metre of straight-line body travel" in out
+    assert "2 + 2 x 6 = 14" in out
+    for alg in ("a deterministic", "b decoupled", "c CAPM"):
+        assert alg in out
+    assert "Why can a show a lower p(k1) than c for the same expected energy?" in out
+    # what to try next, on the map just shown
+    i = out.index("What to try next:")
+    assert f"reachmap plan --map {small_map_file}" in out[i:]
+    assert f"reachmap prob --map {small_map_file}" in out[i:]
+    assert err == ""
+
+
+def test_plan_and_prob_text_say_what_the_numbers_are(small_map_file, capsys):
+    m = str(small_map_file)
+    code, out, err = _run(["plan", "--map", m, "--start", "0,0,0", "--troi", "3,0,0.3",
+                           "--end", "6,0,0"], capsys)
+    assert code == 0, err
+    assert f"{P_WORDS}: p(k1) = " in out
+    assert "expected energy: " in out and "(E[c], eq. 13)" in out
+    assert "energy unit: 1 per body move plus 2 (gamma) per metre" in out
+    assert "stop here for the close-up view" in out and "CAPM" in out
+    code, out, err = _run(["plan", "--map", m, "--start", "0,0,0", "--troi", "3,0,0.3",
+                           "--end", "6,0,0", "--algorithm", "a", "--metric", "squared",
+                           "--beta", "0.5"], capsys)
+    assert code == 0, err
+    assert "act from here" in out and "no close-up view" in out
+    assert "per square metre" in out and "(gamma beta) per unit of the yaw term" in out
+    code, out, err = _run(["prob", "--map", m, "--body", "2.2,0,0", "--troi", "3,0,0.3"],
+                          capsys)
+    assert code == 0, err
+    first, *rest = out.splitlines()
+    assert first.startswith("probability that the MPOI is reachable from the body pose "
+                            "( 2.200,  0.000,  0.000) without moving the body: ")
+    assert "variance 0.3 m^2 per axis" in out and rest[-1].startswith("p = ")
+
+
+@pytest.mark.parametrize("metric", ["euclidean", "squared"])
+def test_the_energy_unit_in_words_is_the_cost_model(metric):
+    """The words of energy_words() describe CostModel.cost: 1 per move + gamma per metre
+    (or square metre) of straight-line travel + gamma beta per unit of the yaw term."""
+    import numpy as np
+
+    from reachmap.cli.plan import energy_words
+    from reachmap.planning.energy import CostModel, rotation_term
+
+    c = CostModel(gamma=3.0, beta=0.5, metric=metric)
+    words = energy_words(c)
+    a, b = np.array([0.0, 0.0, 0.0]), np.array([3.0, 4.0, 1.0])
+    per_m = 5.0 if metric == "euclidean" else 25.0
+    assert float(c.cost(a, b)) == pytest.approx(1 + 3.0 * per_m + 1.5 * rotation_term(1.0))
+    assert ("square metre" in words) == (metric == "squared")
+    assert "1 per body move plus 3 (gamma) per" in words and "1.5 (gamma beta)" in words
+
+
+def test_classify_explains_the_type(small_map_file, capsys):
+    code, out, err = _run(["classify", str(small_map_file), "--r", "0.25"], capsys)
+    assert code == 0 and out.startswith("Type II at r = ")
+    assert "which means: R_o and R_m overlap but neither contains the other" in out

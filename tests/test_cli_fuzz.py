@@ -23,11 +23,12 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from conftest import report_line
+from helpers import report_line
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reachmap.cli import get_argument_parser, main
+from reachmap.cli._args import subcommands
+from reachmap.cli._main import get_argument_parser, main
 from reachmap.errors import ReachmapError
 
 TRIED: Counter = Counter()  # (command, option) -> bad inputs fed
@@ -67,14 +68,14 @@ def _no_real_work():
     def sentinel(*a, **k):
         raise _RunStarted("RUN STARTED: a bad value was accepted")
 
-    import reachmap.build
-    import reachmap.cli
-    import reachmap.robots
+    import reachmap.builder
+    import reachmap.cli._main
+    import reachmap.model.registry
 
-    mp.setattr(reachmap.build, "build_maps", sentinel)
-    mp.setattr(reachmap.robots, "load_robot", sentinel)
+    mp.setattr(reachmap.builder, "build_maps", sentinel)
+    mp.setattr(reachmap.model.registry, "load_robot", sentinel)
     parser = get_argument_parser()  # parsing does not change it: build it once
-    mp.setattr(reachmap.cli, "get_argument_parser", lambda: parser)
+    mp.setattr(reachmap.cli._main, "get_argument_parser", lambda: parser)
     yield
     mp.undo()
     leftovers = sorted(p.name for p in OUT_DIR.iterdir())
@@ -127,7 +128,7 @@ KINDS: dict[tuple[str, str], str] = {
     ("prob", "--sigma2"): "pos_float",
     ("simulate", "--n"): "pos_int",
     ("simulate", "--seed"): "nonneg_int",
-    ("simulate", "--workers"): "pos_int",
+    ("simulate", "--workers"): "nonneg_int",  # 0: one per core
     ("simulate", "--gamma"): "nonneg_float",
     ("simulate", "--beta"): "nonneg_float",
     ("simulate", "--sigma2"): "pos_float",
@@ -143,9 +144,8 @@ for _c in RINGS_BASE:
 
 
 def _subparsers() -> dict:
-    p = get_argument_parser()
-    sp = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction")
-    return dict(sp.choices)
+    """Every command's parser with its options added (they are added on first use)."""
+    return subcommands(get_argument_parser())
 
 
 def _numeric_options() -> list[tuple[str, str]]:

@@ -1,4 +1,4 @@
-"""EPMC (eq. 5 with pointing) and MTC (eq. 6): reachmap.epmc."""
+"""EPMC (eq. 5 with pointing) and MTC (eq. 6): reachmap.constraints.epmc."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from reachmap import epmc as E
 from reachmap.config import TaskConfig
+from reachmap.constraints import epmc as E
 from reachmap.errors import InputError
 
 TASK = TaskConfig(eps_min=0.05, eps_max=0.10, pointing_tol_deg=3.0, xi=2.0)

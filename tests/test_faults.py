@@ -23,12 +23,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import report_line
+from helpers import report_line
 
-from reachmap import mapio
-from reachmap.cli import main
+from reachmap.cli._main import main
 from reachmap.errors import MapFormatError, MapMismatchError, ReachmapError
-from reachmap.mapio import load_map, robot_sha256
+from reachmap.io import hdf5 as mapio
+from reachmap.io.hdf5 import load_map, robot_sha256
 from reachmap.maps import SCHEMA_VERSION, ReachMap
 
 REPO = Path(__file__).resolve().parents[1]
@@ -125,6 +125,8 @@ def interrupt_after_checkpoint(out: Path, sig: int, timeout: float = 240.0
     return p.returncode, err, have
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_killed_build_resumes_to_the_same_map(sig, tmp_path, small_map):
     out = tmp_path / "m.h5"
@@ -215,6 +217,7 @@ def test_corrupted_map_is_refused_never_silently_wrong(small_map_file, tmp_path)
     assert counts["refused"] >= 60
 
 
+@pytest.mark.subprocess
 def test_cli_info_on_corrupted_chunk_and_truncated_file(small_map_file, tmp_path):
     with h5py.File(small_map_file, "r") as f:
         off = f["/observation/q"].id.get_chunk_info(0).byte_offset
@@ -282,7 +285,7 @@ def test_other_schema_version_refused_by_cli_force_works(small_map_file, tmp_pat
 
 SAVE_UNDER_LIMIT = textwrap.dedent("""
     import dataclasses, resource, signal, sys
-    from reachmap.mapio import MapWriteError, load_map, save_map
+    from reachmap.io.hdf5 import MapWriteError, load_map, save_map
     src, dest, limit, ignore = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
     m = load_map(src)
     m = dataclasses.replace(m, extra={**m.extra, "note": "a different map"})
@@ -310,6 +313,7 @@ def _save_under_limit(src, tmp_path, ignore_sigxfsz: bool):
     return good, before, r
 
 
+@pytest.mark.subprocess
 def test_disk_full_while_saving_keeps_the_good_map(small_map_file, tmp_path):
     good, before, r = _save_under_limit(small_map_file, tmp_path, ignore_sigxfsz=True)
     assert r.returncode == 3, r.stderr
@@ -320,6 +324,7 @@ def test_disk_full_while_saving_keeps_the_good_map(small_map_file, tmp_path):
     assert ok, listing(tmp_path)
 
 
+@pytest.mark.subprocess
 def test_crash_while_saving_keeps_the_good_map(small_map_file, tmp_path):
     """SIGXFSZ not ignored: the writer is killed in the middle of the write."""
     good, before, r = _save_under_limit(small_map_file, tmp_path, ignore_sigxfsz=False)
@@ -335,18 +340,19 @@ def test_crash_while_saving_keeps_the_good_map(small_map_file, tmp_path):
 
 CLI_BUILD_UNDER_LIMIT = textwrap.dedent("""
     import resource, signal, sys
-    import reachmap.build
-    from reachmap.cli import main
-    from reachmap.mapio import load_map
+    import reachmap.builder
+    from reachmap.cli._main import main
+    from reachmap.io.hdf5 import load_map
     src, limit = sys.argv[1], int(sys.argv[2])
     m = load_map(src)
-    reachmap.build.build_maps = lambda *a, **k: m  # the build itself is not under test
+    reachmap.builder.build_maps = lambda *a, **k: m  # the build itself is not under test
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
     sys.exit(main(sys.argv[3:]))
 """)
 
 
+@pytest.mark.subprocess
 def test_cli_build_with_full_disk_at_save(small_map_file, tmp_path):
     good = tmp_path / "good.h5"
     good.write_bytes(small_map_file.read_bytes())
@@ -384,6 +390,8 @@ def full_disk_build(small_map_file, tmp_path_factory):
     return good, before, _limited_build(good, 200_000)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_full_disk_during_build_keeps_the_good_map(full_disk_build):
     good, before, r = full_disk_build
     assert r.returncode != 0
@@ -392,6 +400,8 @@ def test_full_disk_during_build_keeps_the_good_map(full_disk_build):
     assert ok and same_map(load_map(good), load_map(good))
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_full_disk_during_build_is_a_clean_error(full_disk_build):
     """A failed checkpoint write is a one-line error (exit 2), no temp file left."""
     good, _, r = full_disk_build
@@ -417,11 +427,11 @@ def no_build(monkeypatch):
         calls.append(a)
         raise _BuildStarted("BUILD STARTED")
 
-    import reachmap.build
-    import reachmap.robots
+    import reachmap.builder
+    import reachmap.model.registry
 
-    monkeypatch.setattr(reachmap.build, "build_maps", sentinel)
-    monkeypatch.setattr(reachmap.robots, "load_robot", sentinel)
+    monkeypatch.setattr(reachmap.builder, "build_maps", sentinel)
+    monkeypatch.setattr(reachmap.model.registry, "load_robot", sentinel)
     return calls
 
 
@@ -466,6 +476,7 @@ def test_unwritable_special_fs_fails_before_build(out, no_build, capsys):
     assert rc == 2 and not no_build
 
 
+@pytest.mark.subprocess
 def test_unwritable_output_real_process(tmp_path):
     (tmp_path / "file").write_text("x")
     t0 = time.monotonic()

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from reachmap.kinematics import _fk, _point_jacobian, chain_args, fk_batch
+from reachmap.model.kinematics import _fk, _point_jacobian, chain_args, fk_batch
 
 
 @pytest.mark.parametrize("robot_name", ["spot", "b1"])

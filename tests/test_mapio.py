@@ -1,4 +1,4 @@
-"""Tests of the HDF5 map reader/writer (reachmap.mapio), the public contract of map files."""
+"""Tests of the HDF5 map reader/writer (reachmap.io.hdf5), the public contract of map files."""
 
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reachmap import mapio
 from reachmap.errors import MapFormatError, MapMismatchError, ReachmapError
-from reachmap.mapio import (
+from reachmap.io import hdf5 as mapio
+from reachmap.io.hdf5 import (
     MapWriteError,
     array_sha256,
     load_map,
@@ -480,7 +480,7 @@ def test_corrupted_global_heap_fails_fast(saved):
         import sys
         sys.path.insert(0, {str(REPO)!r})
         from reachmap.errors import MapFormatError
-        from reachmap.mapio import load_map, read_header
+        from reachmap.io.hdf5 import load_map, read_header
         for fn in (load_map, read_header):
             try:
                 fn({str(p)!r})
@@ -725,7 +725,7 @@ def test_unwritable_directory_as_unprivileged_user():
             sys.path.insert(0, {str(REPO)!r})
             sys.path.insert(0, {str(Path(__file__).parent)!r})
             from test_mapio import make_map
-            from reachmap.mapio import MapWriteError, save_map
+            from reachmap.io.hdf5 import MapWriteError, save_map
             print("READY", flush=True)
             try:
                 save_map(make_map(), {str(ro / "m.h5")!r})
@@ -860,7 +860,7 @@ def test_disk_full_keeps_old_file(saved):
         sys.path.insert(0, {str(REPO)!r})
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_mapio import make_map
-        from reachmap.mapio import MapWriteError, save_map
+        from reachmap.io.hdf5 import MapWriteError, save_map
         m = make_map(nx=60, ny=50, nr=4, nq=7, seed=2)
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
@@ -878,3 +878,46 @@ def test_disk_full_keeps_old_file(saved):
     assert p.read_bytes() == before
     assert dir_listing(p.parent) == ["map.h5"]
     load_map(p)
+
+
+# --------------------------------------------------------------------------------------
+# load_map(witnesses=False): feasibility and quality without the witness arrays
+# --------------------------------------------------------------------------------------
+
+
+def test_without_witnesses_the_rest_is_the_same(saved):
+    m, p = saved
+    back = load_map(p, witnesses=False)
+    nq = len(m.joint_names)
+    for g in ("manipulation", "observation"):
+        a, b = getattr(m, g), getattr(back, g)
+        assert b.q.shape == a.q.shape[:-1] + (0,) and a.q.shape[-1] == nq
+        for name in ("x", "y", "feasible", "quality"):
+            assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    assert np.array_equal(m.observation.r, back.observation.r)
+    assert back.joint_names == m.joint_names and back.config == m.config
+
+
+@pytest.mark.parametrize("name", [a for a in ARRAYS if not a.endswith("/q")])
+def test_without_witnesses_other_corruption_is_still_detected(saved, name):
+    _, p = saved
+    flip_chunk(p, name)
+    with pytest.raises(MapFormatError) as ei:
+        load_map(p, witnesses=False)
+    assert name in str(ei.value)
+
+
+def test_without_witnesses_a_q_of_the_wrong_joint_count_is_refused(saved):
+    m, p = saved
+    replace_dataset(p, "/observation/q", m.observation.q[..., :-1])
+    with pytest.raises(MapFormatError, match="/observation/q"):
+        load_map(p, witnesses=False)
+
+
+def test_without_witnesses_the_q_arrays_are_not_read(saved):
+    m, p = saved
+    flip_chunk(p, "/manipulation/q")  # corrupt only the witnesses
+    with pytest.raises(MapFormatError, match="/manipulation/q"):
+        load_map(p)
+    back = load_map(p, witnesses=False)  # not read, so not checked: stated in load_map
+    assert np.array_equal(back.manipulation.feasible, m.manipulation.feasible)

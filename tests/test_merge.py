@@ -1,4 +1,4 @@
-"""Merged builds (``BuildConfig.floods``, :func:`reachmap.merge.merge_maps`)."""
+"""Merged builds (``BuildConfig.floods``, :func:`reachmap.builder.merge.merge_maps`)."""
 
 from __future__ import annotations
 
@@ -7,13 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from reachmap.build import BuildConfig, build_maps
-from reachmap.cli import main
+from reachmap.analysis.validate import recheck_witnesses
+from reachmap.builder import BuildConfig, build_maps, merge_maps
+from reachmap.cli._main import main
 from reachmap.config import GridConfig
 from reachmap.errors import MapFormatError
-from reachmap.mapio import load_map
-from reachmap.merge import merge_maps
-from reachmap.validate import recheck_witnesses
+from reachmap.io.hdf5 import load_map
 
 
 def _cfg(seed: int, **kw) -> BuildConfig:
@@ -21,6 +20,23 @@ def _cfg(seed: int, **kw) -> BuildConfig:
     return BuildConfig(grid=kw.pop("grid", GridConfig(resolution=0.04, r_min=0.20, r_max=0.30,
                                                       r_step=0.10)),
                        n_samples=30_000, seed=seed, **kw)
+
+
+@pytest.fixture(scope="module")
+def other(small_map):
+    """A second map on the small map's grid without a build: the small map with every
+    witness's quality lowered by a random amount and a tenth of its feasible cells
+    dropped (what another seed's build looks like to the merge)."""
+    rng = np.random.default_rng(7)
+
+    def vary(part):
+        f = part.feasible.astype(bool) & (rng.random(part.feasible.shape) > 0.1)
+        q = np.where(f[..., None], part.q, np.nan)
+        s = np.where(f, part.quality - rng.uniform(0, 0.05, f.shape), np.nan)
+        return dataclasses.replace(part, feasible=f, q=q, quality=s)
+
+    return dataclasses.replace(small_map, manipulation=vary(small_map.manipulation),
+                               observation=vary(small_map.observation))
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +55,7 @@ def second(spot, spot_source, small_map):
                       _cfg(2, grid=g))
 
 
+@pytest.mark.slow
 def test_floods_merge_the_best_witness_of_each_build(two_floods, small_map, second):
     """Two floods are the seed-1 build (the small map) and the seed-2 build on its grid,
     merged: feasible where either is, each cell holding the better-quality witness."""
@@ -62,19 +79,20 @@ def test_floods_merge_the_best_witness_of_each_build(two_floods, small_map, seco
     assert len(two_floods.extra["merged"]) == 2
 
 
+@pytest.mark.slow
 def test_merged_witnesses_pass_the_independent_recheck(two_floods):
     rep = recheck_witnesses(two_floods)
     assert rep.ok, rep
     assert rep.observation.checked == int(two_floods.observation.feasible.sum())
 
 
-def test_merge_refuses_maps_it_cannot_align(small_map, second):
+def test_merge_refuses_maps_it_cannot_align(small_map, other):
     with pytest.raises(MapFormatError, match="at least two"):
         merge_maps([small_map])
     shifted = dataclasses.replace(small_map, observation=dataclasses.replace(
         small_map.observation, x=small_map.observation.x + 0.04))
     with pytest.raises(MapFormatError, match="different grids"):
-        merge_maps([second, shifted])
+        merge_maps([other, shifted])
     other = dataclasses.replace(small_map, robot_sha256="0" * 64)
     with pytest.raises(MapFormatError, match="different robots"):
         merge_maps([small_map, other])
@@ -83,6 +101,7 @@ def test_merge_refuses_maps_it_cannot_align(small_map, second):
         merge_maps([small_map, nocoll])
 
 
+@pytest.mark.slow
 def test_cli_build_with_floods(tmp_path, capsys, two_floods):
     out = tmp_path / "two.h5"
     rc = main(["build", "--resolution", "0.04", "--r-min", "0.2", "--r-max", "0.3",
@@ -96,8 +115,9 @@ def test_cli_build_with_floods(tmp_path, capsys, two_floods):
     assert m.config["build"]["floods"] == 2
 
 
-def test_merge_keeps_a_feasible_cell_whatever_its_quality(small_map, second):
+def test_merge_keeps_a_feasible_cell_whatever_its_quality(small_map, other):
     """A cell feasible in one part only stays feasible, even with a NaN or -inf quality."""
+    second = other
     a, b = small_map.manipulation, second.manipulation
     only_b = np.argwhere(~a.feasible.astype(bool) & b.feasible.astype(bool))
     both = np.argwhere(a.feasible.astype(bool) & b.feasible.astype(bool))

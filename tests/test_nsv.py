@@ -1,4 +1,4 @@
-"""NSV closed forms (reachmap.nsv) against brute force and invariants."""
+"""NSV closed forms (reachmap.constraints.nsv) against brute force and invariants."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from reachmap import nsv
 from reachmap.config import CameraConfig
+from reachmap.constraints import nsv
 from reachmap.errors import InputError
 
 # RealSense D435 colour camera at 1280 x 720.

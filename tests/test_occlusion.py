@@ -1,4 +1,4 @@
-"""Self-occlusion by the robot's boxes: reachmap.occlusion."""
+"""Self-occlusion by the robot's boxes: reachmap.constraints.occlusion."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from reachmap import occlusion as O
+from reachmap.constraints import occlusion as O
 from reachmap.errors import InputError
 
 CAM_POS = np.array([0.0, 0.0, 1.0])

@@ -8,32 +8,33 @@ import types
 
 import pytest
 
+from reachmap.cli import main
 from reachmap.errors import MapMismatchError
-from reachmap.planning import commands
 from reachmap.planning.synthetic import synthetic_reach_map
 
 RINGS = ["--rings", "0.45,0.75,0.25,0.55"]
 
 
 def run(argv: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str, str]:
-    code = commands.main(argv)
+    code = main(argv)
     out, err = capsys.readouterr()
     return code, out, err
 
 
 @pytest.fixture()
 def fake_mapio(monkeypatch: pytest.MonkeyPatch) -> None:
-    """reachmap.mapio is written elsewhere: stand in a loader returning the synthetic map."""
-    mod = types.ModuleType("reachmap.mapio")
+    """reachmap.io.hdf5 is written elsewhere: stand in a loader returning the synthetic map."""
+    mod = types.ModuleType("reachmap.io.hdf5")
     rmap = synthetic_reach_map(0.02)
 
-    def load_map(path: str, *, expected_sha256: str | None = None, force: bool = False):  # noqa: ANN202
+    def load_map(path: str, *, expected_sha256: str | None = None, force: bool = False,
+                 witnesses: bool = True):  # noqa: ANN202
         if path == "other-robot.h5":
             raise MapMismatchError("map was built for robot 'x', not 'synthetic'")
         return rmap
 
     mod.load_map = load_map  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "reachmap.mapio", mod)
+    monkeypatch.setitem(sys.modules, "reachmap.io.hdf5", mod)
 
 
 def test_prob_json(capsys: pytest.CaptureFixture) -> None:
@@ -65,7 +66,7 @@ def test_plan_json_single_and_sequence(capsys: pytest.CaptureFixture, tmp_path) 
 def test_bad_numbers_exit_2_one_line(capsys: pytest.CaptureFixture, bad: str) -> None:
     code, _, err = run(["plan", *RINGS, "--start", bad, "--troi", "0,0,0.25",
                         "--end", "1,0,0"], capsys)
-    assert code == 2 and err.count("\n") == 1 and err.startswith("error:")
+    assert code == 2 and err.count("\n") == 1 and err.startswith("reachmap: error:")
 
 
 def test_negative_radius_and_radius_outside_map(capsys: pytest.CaptureFixture,
@@ -87,11 +88,11 @@ def test_map_plan_and_infeasible_exit_3(capsys: pytest.CaptureFixture, fake_mapi
     assert code == 0 and len(json.loads(out)["key_states"]["k2_q"]) == 6
     import numpy as np
 
-    rmap = sys.modules["reachmap.mapio"].load_map("m.h5")
+    rmap = sys.modules["reachmap.io.hdf5"].load_map("m.h5")
     o = rmap.observation
     empty = type(rmap)(**{**rmap.__dict__, "observation": type(o)(
         x=o.x, y=o.y, r=o.r, feasible=np.zeros_like(o.feasible), q=o.q, quality=o.quality)})
-    monkeypatch.setattr(sys.modules["reachmap.mapio"], "load_map", lambda *a, **k: empty)
+    monkeypatch.setattr(sys.modules["reachmap.io.hdf5"], "load_map", lambda *a, **k: empty)
     code, _, err = run(["plan", "--map", "m.h5", "--start", "-1.5,0,0", "--troi", "0,0,0.25",
                         "--end", "1.5,0,0"], capsys)
     assert code == 3 and "R_o" in err and err.count("\n") == 1

@@ -137,3 +137,46 @@ def test_sampler_matches_the_model_distribution() -> None:
     assert stats.ks_2samp(rad, np.hypot(ref[:, 0], ref[:, 1])).pvalue > 0.001
     ang = np.arctan2(s[:, 1], s[:, 0])
     assert stats.kstest((ang + np.pi) / (2 * np.pi), "uniform").pvalue > 0.001
+
+
+def test_serial_and_parallel_p_kernels_are_identical(smap: MapRegions) -> None:
+    """The reference evaluator is one function compiled twice; both give the same bits."""
+    from reachmap.planning.expectation import _p_kernel
+
+    rng = np.random.default_rng(5)
+    poses = np.ascontiguousarray(np.column_stack([rng.uniform(-1, 1, (700, 2)),
+                                                  rng.uniform(-3, 3, 700)]))
+    for spec in (smap.rm_spec(), geo.ring_spec(0.25, 0.55)):
+        for model in (MPOIModel(), MPOIModel(truncation="none", sigma2=0.04)):
+            u = model.nodes(0.25)
+            par = _p_kernel.parallel(spec, poses, 0.1, -0.2, u)
+            ser = _p_kernel.serial(spec, poses, 0.1, -0.2, u)
+            assert np.array_equal(par, ser)
+            # the public evaluator takes the serial one for a small batch
+            small = probability_reference(spec, poses[:5], [0.1, -0.2, 0.25], model)
+            assert np.array_equal(small, ser[:5])
+
+
+def test_map_convolver_is_scipy_fftconvolve_bit_for_bit(smap: MapRegions) -> None:
+    """The probability grid's FFT is scipy.signal.fftconvolve's arithmetic, transform kept."""
+    from scipy.signal import fftconvolve
+
+    from reachmap.planning.expectation import MapConvolver, cell_masses, map_probability_grid
+
+    m = smap.map.manipulation
+    conv = MapConvolver(m.x, m.y, m.feasible)
+    h = float(m.x[1] - m.x[0])
+    widths = set()
+    for r, model in ((0.2, MPOIModel()), (0.2049, MPOIModel()), (0.3, MPOIModel()),
+                     (0.25, MPOIModel(truncation="none", sigma2=0.01)), (0.21, MPOIModel())):
+        k = cell_masses(h, r, model)
+        a = (k.shape[0] - 1) // 2
+        widths.add(a)
+        want = np.clip(fftconvolve(np.pad(np.asarray(m.feasible, dtype=float), a), k,
+                                   mode="same"), 0.0, 1.0)
+        got = conv.grid(r, model)
+        assert got.p.tobytes() == want.tobytes()
+        assert (got.x0, got.y0) == (float(m.x[0]) - a * h, float(m.y[0]) - a * h)
+        assert map_probability_grid(m.x, m.y, m.feasible, r, model).p.tobytes() == \
+            want.tobytes()
+    assert sorted(conv._spectra) == sorted(widths) and len(widths) < 5  # one per width

@@ -301,3 +301,147 @@ def test_annulus_two_leg_matches_brute_force() -> None:
         assert rlo - 1e-9 <= math.hypot(x, y) <= rhi + 1e-9
         assert math.hypot(x - a[0], y - a[1]) + math.hypot(x - b[0], y - b[1]) == \
             pytest.approx(v, abs=1e-9)
+
+
+@pytest.mark.slow  # compiles the parallel variants (minutes on a cold numba cache)
+def test_serial_and_parallel_kernels_give_identical_results(synth_map: ReachMap) -> None:
+    """Each batch kernel is one function compiled twice; both give the same bits."""
+    from reachmap.planning import _search as ks
+
+    reg = MapRegions(synth_map)
+    rng = np.random.default_rng(11)
+    rlo, rhi = reg.rm_annulus()
+    rmin, rmax = reg.rm_radial_range()
+    yaws = np.linspace(-math.pi, math.pi, 13)[:-1]
+    for spec, pb, enc in ((reg.rm_spec(), reg.rm_boundary(), reg.rm_enclosing()),
+                          (RINGS.rm_spec(), RINGS.rm_boundary(), RINGS.rm_enclosing())):
+        starts = np.ascontiguousarray(np.column_stack([rng.uniform(-2, 2, (300, 2)),
+                                                       rng.uniform(-3, 3, 300)]))
+        end = np.array([1.7, -0.4, 0.3])
+        for forced in (False, True):
+            args = (starts, end, 0.1, -0.05, forced, spec, rlo, rhi, 1, 2.0, 360, forced)
+            par, ser = ks._fast_batch.parallel(*args), ks._fast_batch.serial(*args)
+            assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
+            for power, beta in ((1, 0.0), (2, 0.4)):
+                args = (starts[:40], end, 0.1, -0.05, forced, not forced, spec, pb, enc, yaws,
+                        True, 0.01, rmin, rmax, power, beta, 2.0, 1e-3, forced)
+                par = ks._two_leg_kernel.parallel(*args)
+                ser = ks._two_leg_kernel.serial(*args)
+                assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
+    pts = np.ascontiguousarray(rng.uniform(-1, 1, (500, 2)))
+    pv = rng.uniform(0, 1, 500)
+    x0, xm = np.array([-1.5, 0.3, 0.4]), np.array([1.6, -0.2, -1.0])
+    for use_p, power, beta, fr in ((True, 1, 0.0, -1.0), (False, 2, 0.5, 0.3)):
+        args = (pts, pv, yaws, 0.05, 0.1, x0, xm, use_p, power, beta, 2.0, rmin, rmax,
+                use_p, 0.0, 0.0, fr)
+        par = ks._lower_bounds_kernel.parallel(*args)
+        ser = ks._lower_bounds_kernel.serial(*args)
+        assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
+        c0, cu = (np.ascontiguousarray(v.ravel()) for v in ser[1:])
+        idx = rng.permutation(len(c0))[:3000].astype(np.int64)
+        args = (idx, pts, pv, yaws, c0, cu, 0.05, 0.1, xm, use_p, beta, 2.0, rmin, rmax, 1.0)
+        assert np.array_equal(ks._tlb_kernel.parallel(*args), ks._tlb_kernel.serial(*args))
+    for kern in (ks._fast_batch, ks._two_leg_kernel, ks._lower_bounds_kernel, ks._tlb_kernel):
+        assert kern.pick(kern.min_parallel) is kern.parallel
+        assert kern.pick(kern.min_parallel - 1) is kern.serial
+
+
+def test_refinement_points_are_those_of_the_full_test() -> None:
+    """The refinement's bounding-box prefilter keeps exactly the positions of the full test."""
+    from reachmap.planning.planners import _refine_points
+
+    rng = np.random.default_rng(3)
+    g = np.arange(-1.2, 1.2, 0.01)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    lattice = np.column_stack([gx.ravel(), gy.ravel()])
+    for pts in (lattice[rng.random(len(lattice)) < 0.4], RINGS.ro_points(0.25)[0]):
+        pts = np.ascontiguousarray(pts)
+        prad, pang = np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0])
+        for _ in range(200):
+            rho, fr = rng.uniform(0, 1.3), rng.choice([0.05, 0.1, 0.3])
+            ang0 = None if rho <= fr else rng.uniform(-4, 4)
+            span = rng.choice([0.05, 0.3, 1.6, 3.0, 3.5])
+            keep = np.abs(prad - rho) <= fr + 1e-9
+            if ang0 is not None:
+                keep &= np.abs((pang - ang0 + math.pi) % (2 * math.pi) - math.pi) <= span
+            assert np.array_equal(_refine_points(pts, rho, fr, ang0, span), np.nonzero(keep)[0])
+
+
+def test_what_the_energies_and_p_of_each_plan_mean(synth_map: ReachMap) -> None:
+    """Alg. a's energy is the fixed cost of its one path (no close-up view, it acts from k1
+    whatever p is); b's and c's are expectations over the MPOI (eq. 13). The same p
+    evaluator and cost model serve all three, so p is comparable between them."""
+    reg = MapRegions(synth_map)
+    start, end = np.array([-2.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0])
+    troi = np.array([0.0, 0.0, 0.25])
+    straight = 2.0 + COST.gamma * 4.0  # two moves, 4 m of travel along the line
+    for regions in (RINGS, reg):
+        plans = {cls.algorithm: cls(regions).plan(start, troi, end)
+                 for cls in (DeterministicPlanner, DecoupledPlanner, CapmPlanner)}
+        a = plans["a"]
+        assert not a.energy_is_expectation and a.energy_repositioned is None
+        assert a.expected_energy == a.energy_in_place == pytest.approx(a.c0 + a.cu)
+        assert a.success_probability == a.p
+        assert a.expected_energy == pytest.approx(straight)  # k1 on the straight line
+        # it stops at the first pose of the line that reaches the TROI centre (the cheaper
+        # first move wins ties): the edge of R_m, where only part of the MPOIs are in reach
+        assert 0.0 < a.p < 1.0
+        for alg in "bc":
+            pl = plans[alg]
+            assert pl.energy_is_expectation and pl.success_probability == 1.0
+            assert pl.energy_in_place == pytest.approx(pl.c0 + pl.cu)
+            assert pl.energy_repositioned == pytest.approx(pl.c0 + pl.cl)
+            assert pl.expected_energy == pytest.approx(
+                pl.p * pl.energy_in_place + (1 - pl.p) * pl.energy_repositioned)
+            assert pl.p == pytest.approx(float(CapmPlanner(regions).probability_fast(
+                pl.k1, troi)[0]))
+        # never below the straight-line cost; c is the cheapest expectation
+        assert plans["c"].expected_energy >= straight - 1e-9
+        assert plans["c"].expected_energy <= plans["b"].expected_energy + 1e-9
+        d = plans["a"].to_json_dict()
+        assert d["expected_energy_is_expectation"] is False
+        assert d["energy_if_repositioned"] is None and d["success_probability"] == a.p
+        assert d["energy_unit"] == "1 per body move + 2 per metre of travel"
+        assert plans["c"].to_json_dict()["energy_if_repositioned"] == pytest.approx(
+            plans["c"].c0 + plans["c"].cl)
+
+
+def test_first_incumbent_is_argpartition_then_argmin() -> None:
+    """The one-pass selection of the 64 smallest bounds picks what argpartition picked,
+    also with ties (at the 64th bound, or at the smallest tightened bound) and infinities."""
+    from reachmap.planning import _search as ks
+
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(65, 3000))
+        kind = trial % 4
+        lb = rng.random(n) if kind == 0 else np.round(rng.random(n), 2)  # ties when rounded
+        if kind == 2:
+            lb[rng.random(n) < 0.97] = np.inf
+        if kind == 3:
+            lb = np.sort(lb)[::-1].copy()  # decreasing: many buffer insertions
+
+        lb0 = lb.copy()
+
+        def fake_tight(sel: np.ndarray, lb0: np.ndarray = lb0) -> np.ndarray:
+            return np.round(lb0[sel] + 0.05 * (sel % 3), 1)  # a tighter bound, own ties
+
+        want = lb.copy()
+        head = np.argpartition(want, 64)[:64]
+        want[head] = np.maximum(want[head], fake_tight(head))
+        first_want = int(head[np.argmin(want[head])])
+        got = lb.copy()
+        tight = np.zeros(n, dtype=bool)
+
+        def tighten(sel: np.ndarray, got: np.ndarray = got, tight: np.ndarray = tight) -> None:
+            sel = sel[~tight[sel]]
+            got[sel] = np.maximum(got[sel], fake_tight(sel))
+            tight[sel] = True
+
+        first = CapmPlanner._first_incumbent(got, tighten)
+        assert int(first[0]) == first_want
+        assert np.array_equal(got, want)
+        idx, sure = ks.smallest(lb0, 64)
+        order = np.lexsort((np.arange(n), lb0))
+        assert np.array_equal(idx, order[:64])
+        assert sure == bool(lb0[order[63]] < lb0[order[64]])

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
 
+from reachmap.errors import ConfigError
 from reachmap.planning.energy import CostModel
 from reachmap.planning.expectation import MPOIModel
 from reachmap.planning.regions import MapRegions
 from reachmap.planning.study import (
     StudyConfig,
+    auto_workers,
     default_rings,
     grid_membership_verifier,
     make_scenarios,
@@ -89,6 +92,8 @@ def test_same_seed_same_numbers_and_json_contract(ring_result, tmp_path) -> None
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_workers_do_not_change_the_numbers() -> None:
     cfg = StudyConfig(n=8, seed=1, path_lengths=(2.75, 4.75))
     one = run_study(default_rings(), cfg, workers=1).to_json()
@@ -115,3 +120,11 @@ def test_squared_metric_variant_runs() -> None:
     r = run_study(default_rings(), StudyConfig(n=10, seed=0, path_lengths=(2.75,)),
                   cost=CostModel(metric="squared"))
     assert r.params["cost_model"]["metric"] == "squared"
+
+
+def test_workers_option() -> None:
+    """workers = 0 means one worker per usable core; other values are checked."""
+    assert 1 <= auto_workers() <= (os.cpu_count() or 1)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigError, match="workers must be an integer >= 0"):
+            run_study(default_rings(), StudyConfig(n=2), workers=bad)  # type: ignore[arg-type]

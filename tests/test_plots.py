@@ -1,4 +1,4 @@
-"""The figures of reachmap.plots on a small real map: content checks that can fail."""
+"""The figures of reachmap.viz.plots on a small real map: content checks that can fail."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 
-from reachmap import plots
-from reachmap.classify import classify
+from reachmap.analysis.problem_types import classify
 from reachmap.errors import InputError
+from reachmap.viz import plots
 
 R = 0.20  # a radius of the small_map fixture
 
@@ -148,7 +148,7 @@ def test_problem_types_panels(small_map):
 
 
 def test_variant_toml_edit():
-    from reachmap.robots import parse_toml, read_robot
+    from reachmap.model.registry import parse_toml, read_robot
 
     src = read_robot("spot_z1")
     t = plots._toml_with(src.toml_text, {("camera", "fx"): 3000.0, ("task", "delta"): 0.1})
@@ -224,7 +224,7 @@ def test_save_bad_suffix(tmp_path):
 
 
 def test_cli_plot(small_map_file, tmp_path, capsys):
-    from reachmap.cli import main
+    from reachmap.cli._main import main
 
     out = tmp_path / "regions.png"
     assert main(["plot", "regions", "--map", str(small_map_file), "--r", str(R), "--out",

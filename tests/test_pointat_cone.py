@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from reachmap.errors import InputError
 from reachmap.ik import solve_pointat_batch
 
 
@@ -56,8 +57,8 @@ def test_every_accepted_solution_holds_epmc_by_pinocchio(spot, rng):
     dist, an = _pin_margins(spot, Q, tg[rows])
     assert np.all((dist >= task.eps_min) & (dist <= task.eps_max))
     assert np.all(an <= tol)
-    np.testing.assert_allclose(res.aux[rows, cols, 0], dist, atol=1e-9)
-    np.testing.assert_allclose(res.aux[rows, cols, 1], an, atol=1e-8)
+    np.testing.assert_allclose(res.distance[rows, cols], dist, atol=1e-9)
+    np.testing.assert_allclose(res.angle[rows, cols], an, atol=1e-8)
     assert an.max() > 0.99 * tol  # the cone's edge is used (the plain solver does not)
     # and nothing marked not ok holds EPMC (the verdict is the exact one)
     r2, c2 = np.nonzero(~res.ok)
@@ -120,5 +121,5 @@ def test_the_cone_reaches_targets_the_exact_point_at_cannot(spot, rng):
 @pytest.mark.parametrize("bad", [(1.0, 0.0), (0.25, -0.1), (0.25,), (0.1, 0.1, 0.1)])
 def test_cone_margins_outside_zero_one_are_refused(spot, bad):
     tg = np.array([[0.5, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="cone_margins"):
+    with pytest.raises(InputError, match="cone_margins"):
         solve_pointat_batch(spot, tg, spot.q_reference()[None], cone=True, cone_margins=bad)

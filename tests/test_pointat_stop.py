@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from reachmap import epmc
-from reachmap.ik import solve_pointat_batch
-from reachmap.kinematics import fk_batch
+from reachmap.constraints import epmc
+from reachmap.ik._solvers import solve_pointat_batch
+from reachmap.model.kinematics import fk_batch
 
 
 def _quality(robot, Q, targets):

@@ -7,17 +7,17 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import TORCH_IN_LEG, near_contact_configs
+from helpers import TORCH_IN_LEG, near_contact_configs
 
 from reachmap.config import CameraConfig, GridConfig, RobotConfig
 from reachmap.errors import ConfigError, FrameNotFound, RobotModelError
-from reachmap.robot import build_robot
-from reachmap.robots import parse_toml, read_robot, robot_from_texts
-from reachmap.urdfgen import b1_z1_urdf, spot_z1_urdf
+from reachmap.model.registry import parse_toml, read_robot, robot_from_texts
+from reachmap.model.robot import build_robot
+from reachmap.model.urdfgen import b1_z1_urdf, spot_z1_urdf
 
 
 def test_builtin_urdfs_are_generated_files():
-    """urdf/*.urdf are exactly what reachmap.urdfgen produces (no hand edits, no drift)."""
+    """urdf/*.urdf are exactly what reachmap.model.urdfgen produces (no hand edits, no drift)."""
     assert read_robot("spot_z1").urdf_text == spot_z1_urdf()
     assert read_robot("b1_z1").urdf_text == b1_z1_urdf()
 
@@ -123,7 +123,7 @@ def test_ground_blocks_the_arm(spot, spot_source):
     crouched variant, 0.2 m body height, where the torch can reach below the ground)."""
     import dataclasses
 
-    from reachmap.kinematics import fk_batch
+    from reachmap.model.kinematics import fk_batch
 
     names = [o.name for o in spot.geom.geometryObjects]
     assert "ground" in names and "ground" not in spot.body_boxes.names
@@ -154,7 +154,7 @@ def test_pooled_collision_check_matches_fresh_geometry_data(small_map, spot):
     import numba
     import pinocchio as pin
 
-    from reachmap import robot as R
+    from reachmap.model import robot as R
 
     Q = near_contact_configs(small_map, spot, 2000, seed=6)
     data = spot.model.createData()
@@ -199,7 +199,7 @@ def test_collides_finds_the_torch_inside_a_leg(spot, box, q):
     their signed distance is negative (the validator: test_validate.py)."""
     import numba
 
-    from reachmap.robot import _POOL_MIN, geometry_data
+    from reachmap.model.robot import _POOL_MIN, geometry_data
 
     assert _cylinder_points_in_box(spot, q, "torch_0", box) >= 10
     Q = np.array([q] * _POOL_MIN)
@@ -237,7 +237,7 @@ def test_collision_caches_follow_the_geometry(spot, rng):
 
     import pinocchio as pin
 
-    from reachmap.robot import geometry_data
+    from reachmap.model.robot import geometry_data
 
     Q = rng.uniform(spot.chain.lower, spot.chain.upper, size=(400, spot.nq))
     full = spot.collides(Q)  # fills the pool of the original

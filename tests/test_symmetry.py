@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from reachmap import nsv
-from reachmap.symmetry import MIRROR, mirror_index, mirror_signs
+from reachmap.constraints import nsv
+from reachmap.model.symmetry import MIRROR, mirror_index, mirror_signs
 
 FLIP_X = np.diag([-1.0, 1.0, 1.0])
 
@@ -97,8 +97,8 @@ def test_mirror_fill_seeds_mirror_cells_with_mirrored_witnesses():
     """Each infeasible cell whose mirror cell is feasible is solved once from the mirrored
     witness; the result is checked like any other (here: a cell the solver rejects stays
     infeasible, and is not tried again)."""
-    from reachmap.build import _Flood, _mirror_fill
-    from reachmap.ik import IKResult
+    from reachmap.builder._flood import _Flood, _mirror_fill
+    from reachmap.ik._solvers import IKResult
 
     calls = []
     bad = (1, 2)  # the solver fails this cell

@@ -10,9 +10,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from reachmap import _threads
-from reachmap.ik import solve_pointat_batch, solve_view_batch
+from reachmap.ik._solvers import solve_pointat_batch, solve_view_batch
 
 # the package requires tbb where its wheels exist (pyproject.toml)
 HAS_TBB_WHEEL = platform.machine() in ("x86_64", "AMD64")
@@ -21,8 +22,8 @@ _SOLVE = """
 import sys
 import numpy as np
 import numba
-from reachmap.robots import load_robot
-from reachmap.ik import solve_pointat_batch, solve_view_batch
+from reachmap.model.registry import load_robot
+from reachmap.ik._solvers import solve_pointat_batch, solve_view_batch
 d = np.load(sys.argv[1])
 robot = load_robot("spot_z1")
 v = solve_view_batch(robot, d["discs"], d["seeds"], max_iter=10, good=0.05,
@@ -48,6 +49,47 @@ def test_preload_finds_the_tbb_wheel():
     assert _threads.preload_tbb() == HAS_TBB_WHEEL
 
 
+_LAYER = """
+import sys
+from reachmap.runtime import configure
+if sys.argv[1] == "configure":
+    configure()
+import numba
+import numpy as np
+
+@numba.njit(parallel=True)
+def total(x):
+    s = 0.0
+    for i in numba.prange(x.size):
+        s += x[i]
+    return s
+
+assert total(np.ones(1000)) == 1000.0
+print(numba.threading_layer())
+"""
+
+
+@pytest.mark.subprocess
+def test_numba_picks_tbb_after_configure():
+    """configure() (not the import of reachmap) makes TBB loadable before numba chooses its
+    threading layer; without it numba falls back to OpenMP in this virtual environment."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    layers = {}
+    for how in ("configure", "import"):
+        r = subprocess.run([sys.executable, "-c", _LAYER, how], env=env, capture_output=True,
+                           text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        layers[how] = r.stdout.strip().splitlines()[-1]
+    assert layers["configure"] == ("tbb" if HAS_TBB_WHEEL else "omp")
+    import ctypes.util
+
+    if HAS_TBB_WHEEL and ctypes.util.find_library("tbb") is None \
+            and not os.environ.get("LD_LIBRARY_PATH"):
+        assert layers["import"] != "tbb"  # the import alone loads nothing (no system TBB)
+
+
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_tbb_layer_is_chosen_and_the_schedule_changes_no_result(spot, tmp_path):
     """A fresh process picks numba's TBB layer by itself (reachmap loads the wheel's
     library); its IK results, one target per chunk with work stealing, are bitwise those of

@@ -1,4 +1,4 @@
-"""The map validator (reachmap.validate) must be able to fail: corrupted witnesses, edited
+"""The map validator (reachmap.analysis.validate) must be able to fail: corrupted witnesses, edited
 thresholds and planted false negatives are detected, and nothing is invented."""
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ import re
 
 import numpy as np
 import pytest
-from conftest import TORCH_IN_LEG, near_contact_configs
+from helpers import TORCH_IN_LEG, near_contact_configs
 
-from reachmap import nsv
-from reachmap import validate as V
-from reachmap.cli import main
+from reachmap.analysis import validate as V
+from reachmap.cli._main import main
+from reachmap.constraints import nsv
 from reachmap.errors import MapFormatError
-from reachmap.mapio import robot_sha256, save_map
+from reachmap.io.hdf5 import robot_sha256, save_map
 from reachmap.maps import ReachMap
 
 # ------------------------------------------------------------------------- helpers

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from reachmap import nsv, occlusion
-from reachmap.ik import _minmax_step, solve_view_batch
-from reachmap.kinematics import fk_batch
-from reachmap.validate import _border, _inner_border
+from reachmap.analysis.validate import _border, _inner_border
+from reachmap.constraints import nsv, occlusion
+from reachmap.ik._solvers import _minmax_step, solve_view_batch
+from reachmap.model.kinematics import fk_batch
 
 
 def _objective(v, G, mu, d):
@@ -66,6 +66,7 @@ def _border_discs(small_map, layer):
     return discs, seeds
 
 
+@pytest.mark.slow
 def test_refinement_adds_views_and_every_view_is_valid(small_map, spot):
     """From the neighbours' witnesses at the cells along the boundary of a coarse map, the
     refinement finds valid views the soft-min ascent alone does not (and never loses one);

@@ -4,11 +4,11 @@
     python tools/make_figures.py --only regions plan   # a subset
     python tools/make_figures.py --map other.h5 --out-dir /tmp/figs
 
-Figures (all drawn by :mod:`reachmap.plots` from maps and planners, nothing by hand):
+Figures (all drawn by :mod:`reachmap.viz.plots` from maps and planners, nothing by hand):
 
 * ``regions.png``: paper Fig. 4 for the default robot, TROI radius 0.25 m.
 * ``problem_types.png``: paper Fig. 5; Types II and IV from the map file, Types I and III
-  from maps of the variant robots of :data:`reachmap.plots.PROBLEM_TYPE_VARIANTS` built
+  from maps of the variant robots of :data:`reachmap.viz.plots.PROBLEM_TYPE_VARIANTS` built
   here (``--types-resolution``, default 3 cm). The script fails if the classifier does not
   label the four cases I, II, III, IV.
 * ``plan.png``: the three planners on one TROI, with an observed MPOI.
@@ -26,9 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from reachmap import plots  # noqa: E402
-from reachmap.classify import classify  # noqa: E402
-from reachmap.mapio import load_map  # noqa: E402
+from reachmap.analysis.problem_types import classify  # noqa: E402
+from reachmap.io.hdf5 import load_map  # noqa: E402
+from reachmap.viz import plots  # noqa: E402
 
 FIGURES = ("regions", "types", "plan", "study", "study_maps")
 R = 0.25  # TROI radius of the region and type figures [m]

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write (or with --check, verify) the built-in URDFs in urdf/ from reachmap.urdfgen."""
+"""Write (or with --check, verify) the built-in URDFs in urdf/ from reachmap.model.urdfgen."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from reachmap.urdfgen import b1_z1_urdf, spot_z1_urdf
+from reachmap.model.urdfgen import b1_z1_urdf, spot_z1_urdf
 
 ROOT = Path(__file__).resolve().parent.parent / "urdf"
 

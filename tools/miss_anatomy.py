@@ -4,7 +4,7 @@
     python tools/miss_anatomy.py maps/spot_z1.h5 OTHER.h5 [--layer K]
 
 For the cells of MAP's R_o border where OTHER's witness passes the exact re-check
-(:func:`reachmap.validate.cross_check_border`), prints how far inside the constraints
+(:func:`reachmap.analysis.validate.cross_check_border`), prints how far inside the constraints
 that witness is, how near a joint limit, how far (max over joints) from the nearest
 witness of MAP's 8 neighbours, and how many of the cells the NSV batch solver finds
 (collision-free) from a few seed sets and settings: MAP's neighbour witnesses with the
@@ -22,12 +22,12 @@ import time
 
 import numpy as np
 
-from reachmap.build import _NEIGHBOURS, _distinct
-from reachmap.ik import solve_view_batch
-from reachmap.mapio import load_map
+from reachmap.analysis.validate import cross_check_border
+from reachmap.builder._layers import _NEIGHBOURS, _distinct
+from reachmap.ik._solvers import solve_view_batch
+from reachmap.io.hdf5 import load_map
 from reachmap.maps import grid_index
-from reachmap.robots import robot_from_texts
-from reachmap.validate import cross_check_border
+from reachmap.model.registry import robot_from_texts
 
 
 def neighbour_witnesses(feasible: np.ndarray, q: np.ndarray, quality: np.ndarray,

@@ -8,7 +8,7 @@ The first sample is the one of ``estimate_false_negatives(m, 800, 0, restarts)``
 part of ``benchmarks/validate_default.py --samples 800``). Sample k = 1, 2, ... is drawn
 the same way (spread evenly over the radius layers, random generator seed 1000 + k),
 less every cell of the earlier samples, and searched with
-:func:`reachmap.validate.search_cells` (start seed k). Prints each sample's count and
+:func:`reachmap.analysis.validate.search_cells` (start seed k). Prints each sample's count and
 95 % Wilson interval, the cells found, and the figures of the new samples together.
 The 2026-12-18 evening figures of ``docs/validation.md`` (0 / 400 and 5 / 800) come from
 this script, and the third (--sizes 400 800 800 --skip 2: the first two are drawn, to
@@ -25,14 +25,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from reachmap.mapio import load_map  # noqa: E402
-from reachmap.validate import (  # noqa: E402
+from reachmap.analysis.validate import (  # noqa: E402
     _border,
     _spread,
     border_sample,
     search_cells,
     wilson_interval,
 )
+from reachmap.io.hdf5 import load_map  # noqa: E402
 
 
 def _sample(layers: list[np.ndarray], k: int, n: int,

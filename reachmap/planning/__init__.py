@@ -8,25 +8,18 @@ Typical use (load the maps once, then plan, re-plan and query p at run time)::
     p = planner.probability(plan.k1, (1.5, 0.2, 0.25))  # reference evaluator of eq. (12)
     run = planner.replan(plan, observed_mpoi=(1.55, 0.1))
 
-Importing this package sets ``OMP_WAIT_POLICY=PASSIVE`` unless the variable is already set:
-with numba's OpenMP threading layer, spinning worker threads otherwise turn every short
-parallel kernel launch into milliseconds on a busy 2-core machine.
 """
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-from .energy import CostModel  # noqa: E402
-from .expectation import (  # noqa: E402
+from reachmap.planning.energy import CostModel
+from reachmap.planning.expectation import (
     MPOIModel,
     map_probability_grid,
     probability_reference,
     ring_probability_exact,
 )
-from .planners import (  # noqa: E402
+from reachmap.planning.planners import (
     CapmPlanner,
     DecoupledPlanner,
     DeterministicPlanner,
@@ -36,7 +29,7 @@ from .planners import (  # noqa: E402
     Verifier,
     make_planner,
 )
-from .regions import (  # noqa: E402
+from reachmap.planning.regions import (
     MapRegions,
     Regions,
     RingRegions,

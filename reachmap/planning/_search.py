@@ -20,10 +20,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._geometry import _member_pose
-from .energy import _cost, _dist
-
-FORCE_SERIAL = False  # set in worker processes: never launch parallel (OpenMP) kernels
+from reachmap.planning._geometry import _member_pose
+from reachmap.planning._jit import twin
+from reachmap.planning.energy import _cost, _dist
 
 
 @njit(cache=True, inline="always")
@@ -315,10 +314,12 @@ def _fast_one(sx: float, sy: float, sa: float, end: np.ndarray, tx: float, ty: f
     return bv, bf, bx, by, ba, found
 
 
-@njit(parallel=True, cache=True)
-def _fast_par(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-              spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
-              yaw_from_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+@twin(256)
+def _fast_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
+                yaw_from_start: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Batch loop of :func:`fast_two_leg_batch` (one :func:`_fast_one` per start)."""
     m = starts.shape[0]
     vals = np.empty(m)
     firsts = np.empty(m)
@@ -328,32 +329,8 @@ def _fast_par(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced:
     end_free = rlo <= de <= rhi
     for k in prange(m):
         v, f, x, y, a, ok = _fast_one(starts[k, 0], starts[k, 1], starts[k, 2], end, tx, ty,
-                                         forced, spec, rlo, rhi, power, gamma, n_yaw,
-                                         yaw_from_start, end_free)
-        vals[k] = v
-        firsts[k] = f
-        poses[k, 0] = x
-        poses[k, 1] = y
-        poses[k, 2] = a
-        found[k] = ok
-    return vals, firsts, poses, found
-
-
-@njit(cache=True)
-def _fast_ser(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-              spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
-              yaw_from_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    m = starts.shape[0]
-    vals = np.empty(m)
-    firsts = np.empty(m)
-    poses = np.empty((m, 3))
-    found = np.zeros(m, dtype=np.bool_)
-    de = math.sqrt((end[0] - tx) ** 2 + (end[1] - ty) ** 2)
-    end_free = rlo <= de <= rhi
-    for k in range(m):
-        v, f, x, y, a, ok = _fast_one(starts[k, 0], starts[k, 1], starts[k, 2], end, tx, ty,
-                                         forced, spec, rlo, rhi, power, gamma, n_yaw,
-                                         yaw_from_start, end_free)
+                                      forced, spec, rlo, rhi, power, gamma, n_yaw,
+                                      yaw_from_start, end_free)
         vals[k] = v
         firsts[k] = f
         poses[k, 0] = x
@@ -375,7 +352,7 @@ def fast_two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float
     Returns values (m,), first-leg costs (m,), poses (m, 3) and found (m,) (False: no yaw
     found, value +inf).
     """
-    kern = _fast_par if len(starts) >= 256 and not FORCE_SERIAL else _fast_ser
+    kern = _fast_batch.pick(len(starts))
     return kern(starts, end, tx, ty, forced, spec, rlo, rhi, power, gamma, n_yaw,
                 yaw_from_start)
 
@@ -489,40 +466,18 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
     return bv, bf, bx, by, ba
 
 
-@njit(parallel=True, cache=True)
-def _two_leg_par(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-           include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
-           yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
-           power: int, beta: float, gamma: float, tol: float, exact_ties: bool
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@twin(8)
+def _two_leg_kernel(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
+                    include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
+                    yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float,
+                    rmax: float, power: int, beta: float, gamma: float, tol: float,
+                    exact_ties: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batch loop of :func:`two_leg_batch` (one :func:`_best_two_leg` per start)."""
     m = starts.shape[0]
     vals = np.empty(m)
     firsts = np.empty(m)
     poses = np.empty((m, 3))
     for k in prange(m):
-        v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
-                                      end[1], end[2], tx, ty, forced, include_start, spec,
-                                      pb, enc, yaws, add_start_yaw, hs, rmin, rmax, power,
-                                      beta, gamma, tol, exact_ties)
-        vals[k] = v
-        firsts[k] = f
-        poses[k, 0] = x
-        poses[k, 1] = y
-        poses[k, 2] = a
-    return vals, firsts, poses
-
-
-@njit(cache=True)
-def _two_leg_ser(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-                 include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
-           yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float, rmax: float,
-           power: int, beta: float, gamma: float, tol: float, exact_ties: bool
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    m = starts.shape[0]
-    vals = np.empty(m)
-    firsts = np.empty(m)
-    poses = np.empty((m, 3))
-    for k in range(m):
         v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
                                       end[1], end[2], tx, ty, forced, include_start, spec,
                                       pb, enc, yaws, add_start_yaw, hs, rmin, rmax, power,
@@ -541,7 +496,7 @@ def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, for
                   power: int, beta: float, gamma: float, tol: float, exact_ties: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
-    kern = _two_leg_par if len(starts) >= 8 and not FORCE_SERIAL else _two_leg_ser
+    kern = _two_leg_kernel.pick(len(starts))
     return kern(starts, end, tx, ty, forced, include_start, spec, pb, enc, yaws,
                 add_start_yaw, hs, rmin, rmax, power, beta, gamma, tol, exact_ties)
 
@@ -578,7 +533,7 @@ def two_leg_all(start: np.ndarray, end: np.ndarray, tx: float, ty: float, forced
 @njit(cache=True, inline="always")
 def _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
                       end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu):
-    """Row i of :func:`_lower_bounds_par` (all yaws of point i); writes lb, c0, cu."""
+    """Row i of :func:`_lower_bounds_kernel` (all yaws of point i); writes lb, c0, cu."""
     px = pts[i, 0]
     py = pts[i, 1]
     for j in range(cy.shape[0]):
@@ -636,11 +591,12 @@ def _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin, rmax, end_free):
     return np.cos(yaws), np.sin(yaws), r0, rm, rl, end_move, dlm
 
 
-@njit(parallel=True, cache=True)
-def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
-                      x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
-                      gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
-                      fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@twin(65536)
+def _lower_bounds_kernel(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float,
+                         ty: float, x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int,
+                         beta: float, gamma: float, rmin: float, rmax: float, end_free: bool,
+                         fx: float, fy: float, fr: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower bound of the objective for each k1 candidate (point i in B, yaw j).
 
     The candidate is X1 = T - R(yaw_j) pts[i] with p = pvals[i]. Objective: ``c0 + c_l``
@@ -665,33 +621,13 @@ def _lower_bounds_par(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: 
     return lb, c0, cu
 
 
-@njit(cache=True)
-def _lower_bounds_ser(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
-                      x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
-                      gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
-                      fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Serial twin of :func:`_lower_bounds_par`."""
-    n = pts.shape[0]
-    k = yaws.shape[0]
-    lb = np.empty((n, k))
-    c0 = np.empty((n, k))
-    cu = np.empty((n, k))
-    cy, sy, r0, rm, rl, end_move, dlm = _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin,
-                                                            rmax, end_free)
-    for i in range(n):
-        _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
-                          end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu)
-    return lb, c0, cu
-
-
 def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
                  x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int, beta: float,
                  gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
                  fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower bounds of the objective for every (point, yaw) k1 candidate; see
-    :func:`_lower_bounds_par`. Returns lb, c0, cu of shape (n, k)."""
-    big = len(pts) * len(yaws) >= 65536 and not FORCE_SERIAL
-    kern = _lower_bounds_par if big else _lower_bounds_ser
+    :func:`_lower_bounds_kernel`. Returns lb, c0, cu of shape (n, k)."""
+    kern = _lower_bounds_kernel.pick(len(pts) * len(yaws))
     return kern(pts, pvals, yaws, tx, ty, x0, xm, use_p, power, beta, gamma, rmin, rmax,
                 end_free, fx, fy, fr)
 
@@ -729,25 +665,14 @@ def _tlb_one(f: int, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, c0: n
     return c0[f] + vl
 
 
-@njit(parallel=True, cache=True)
-def _tlb_par(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
-             c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
-             use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
-             end_move: float) -> np.ndarray:
+@twin(1024)
+def _tlb_kernel(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
+                c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
+                use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
+                end_move: float) -> np.ndarray:
+    """Batch loop of :func:`tight_lower_bounds` (one :func:`_tlb_one` per index)."""
     out = np.empty(idx.shape[0])
     for q in prange(idx.shape[0]):
-        out[q] = _tlb_one(idx[q], pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma,
-                          rmin, rmax, end_move)
-    return out
-
-
-@njit(cache=True)
-def _tlb_ser(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
-             c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
-             use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
-             end_move: float) -> np.ndarray:
-    out = np.empty(idx.shape[0])
-    for q in range(idx.shape[0]):
         out[q] = _tlb_one(idx[q], pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma,
                           rmin, rmax, end_move)
     return out
@@ -761,6 +686,37 @@ def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
 
     ``idx`` are flat (point, yaw) indices into the arrays of :func:`lower_bounds`.
     """
-    kern = _tlb_par if len(idx) >= 1024 and not FORCE_SERIAL else _tlb_ser
+    kern = _tlb_kernel.pick(len(idx))
     return kern(idx, pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma, rmin, rmax,
                 0.0 if end_free else 1.0)
+
+
+@njit(cache=True)
+def smallest(values: np.ndarray, k: int) -> tuple[np.ndarray, bool]:
+    """Indices of the k smallest of ``values`` (n,), n > k, in increasing (value, index),
+    and whether they are *the* k smallest: the k-th smallest value is below the (k+1)-th,
+    so that no other index could take part in the set (``numpy.argpartition(values, k)[:k]``
+    is then the same set, in some order).
+
+    One pass with a sorted buffer of the k + 1 smallest seen so far.
+    """
+    m = k + 1
+    bv = np.empty(m)
+    bi = np.empty(m, dtype=np.int64)
+    cnt = 0
+    for q in range(values.shape[0]):
+        x = values[q]
+        if cnt == m:
+            if not x < bv[m - 1]:
+                continue
+            pos = m - 1
+        else:
+            pos = cnt
+            cnt += 1
+        while pos > 0 and bv[pos - 1] > x:  # equal values keep their index order
+            bv[pos] = bv[pos - 1]
+            bi[pos] = bi[pos - 1]
+            pos -= 1
+        bv[pos] = x
+        bi[pos] = q
+    return bi[:k].copy(), bool(bv[k - 1] < bv[k])

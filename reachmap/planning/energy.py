@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..errors import ConfigError
+from reachmap.errors import ConfigError
 
 METRICS = ("euclidean", "squared")
 
@@ -61,6 +61,15 @@ class CostModel:
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON dictionary (the ``cost_model`` key of the JSON contract)."""
         return asdict(self)
+
+    def energy_unit(self) -> str:
+        """The energy unit in words, as eq. (10) defines it: a body move's fixed start cost
+        is 1; travel adds gamma per metre (per square metre with the squared metric)."""
+        per = "metre" if self.power == 1 else "square metre"
+        words = f"1 per body move + {self.gamma:g} per {per} of travel"
+        if self.beta > 0:
+            words += f" + {self.gamma * self.beta:g} x (1 - |cos(dyaw/2)|) per turn"
+        return words
 
     def distance(self, xi: np.ndarray, xj: np.ndarray) -> np.ndarray:
         """d(x_i, x_j) for poses of shape (..., 3) (broadcast); returns shape (...)."""

@@ -32,20 +32,21 @@ Evaluators
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
 from numba import njit, prange
-from scipy.signal import fftconvolve
-from scipy.special import erf
 
-from ..errors import ConfigError, InputError
+from reachmap.errors import ConfigError, InputError
+from reachmap.planning._jit import twin
+from reachmap.runtime import configure
 
 TRUNCATIONS = ("troi", "none")
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))  # [rad]
 _TAIL = 1e-9  # mass ignored beyond the cut radius of an untruncated Gaussian [-]
-FORCE_SERIAL = False  # set in worker processes: never launch parallel (OpenMP) kernels
 QUADRATURE_ERROR_BOUND = 0.003  # max |p_quad - p_exact| at 4096 nodes, truncated model [-]
 QUADRATURE_ERROR_BOUND_NONE = 0.0045  # the same for the untruncated Gaussian [-]
 
@@ -170,24 +171,17 @@ def _p_one(spec: tuple, px: float, py: float, pyaw: float, tx: float, ty: float,
     return cnt / m
 
 
-@njit(parallel=True, cache=True)
+@twin(16)
 def _p_kernel(spec: tuple, poses: np.ndarray, tx: float, ty: float,
               nodes: np.ndarray) -> np.ndarray:
-    """p for each pose (n, 3): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k)."""
+    """p for each pose (n, 3): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k).
+
+    Compiled twice (:mod:`reachmap.planning._jit`): ``_p_kernel.parallel`` and
+    ``_p_kernel.serial`` (small batches); the same numbers either way.
+    """
     n = poses.shape[0]
     out = np.empty(n)
     for k in prange(n):
-        out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
-    return out
-
-
-@njit(cache=True)
-def _p_kernel_serial(spec: tuple, poses: np.ndarray, tx: float, ty: float,
-                     nodes: np.ndarray) -> np.ndarray:
-    """Serial twin of :func:`_p_kernel` for small batches."""
-    n = poses.shape[0]
-    out = np.empty(n)
-    for k in range(n):
         out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
     return out
 
@@ -228,11 +222,11 @@ def probability_reference(spec: tuple, body_poses: np.ndarray, troi: np.ndarray,
     Returns:
         p [-], shape (n,).
     """
+    configure()
     p = check_poses(body_poses)
     tx, ty, r = check_troi(troi)
     u = model.nodes(r) if nodes is None else np.ascontiguousarray(nodes, dtype=np.float64)
-    kern = _p_kernel if len(p) >= 16 and not FORCE_SERIAL else _p_kernel_serial
-    return kern(spec, p, tx, ty, u)
+    return _p_kernel.pick(len(p))(spec, p, tx, ty, u)
 
 
 # ----------------------------------------------------------------------------- rings
@@ -256,7 +250,10 @@ def _angular_fraction(s: np.ndarray, rho: np.ndarray, a: float, b: float) -> np.
     return frac
 
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(96)
+@cache
+def _gauss_legendre() -> tuple[np.ndarray, np.ndarray]:
+    """96-point Gauss-Legendre nodes and weights on [-1, 1] (computed on first use)."""
+    return np.polynomial.legendre.leggauss(96)
 
 
 def ring_probability_exact(rho: np.ndarray, r: float, model: MPOIModel,
@@ -276,8 +273,10 @@ def ring_probability_exact(rho: np.ndarray, r: float, model: MPOIModel,
     Returns:
         p [-], shape (n,).
     """
+    configure()
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
     smax = model.support(r)
+    gl_x, gl_w = _gauss_legendre()
     out = np.empty(len(rho))
     for k, d in enumerate(rho):
         br = np.array([0.0, smax, abs(d - rm_in), d + rm_in, abs(d - rm_out), d + rm_out])
@@ -286,8 +285,8 @@ def ring_probability_exact(rho: np.ndarray, r: float, model: MPOIModel,
         for lo, hi in zip(br[:-1], br[1:], strict=True):
             if hi - lo <= 0:
                 continue
-            s = 0.5 * (hi - lo) * _GL_X + 0.5 * (hi + lo)
-            w = 0.5 * (hi - lo) * _GL_W
+            s = 0.5 * (hi - lo) * gl_x + 0.5 * (hi + lo)
+            w = 0.5 * (hi - lo) * gl_w
             tot += float(np.sum(w * model.radial_density(s, r) *
                                 _angular_fraction(s, d, rm_in, rm_out)))
         out[k] = min(max(tot, 0.0), 1.0)
@@ -326,11 +325,11 @@ class ProbabilityGrid:
         i0 = np.floor(fi).astype(np.int64)
         j0 = np.floor(fj).astype(np.int64)
         ti, tj = fi - i0, fj - j0
-        pp = np.pad(self.p, 1)  # zero ring so that edge neighbours read 0
+        p = self.p
 
-        def g(i: np.ndarray, j: np.ndarray) -> np.ndarray:
-            ok = (i >= -1) & (i <= nx) & (j >= -1) & (j <= ny)
-            return np.where(ok, pp[np.clip(i + 1, 0, nx + 1), np.clip(j + 1, 0, ny + 1)], 0.0)
+        def g(i: np.ndarray, j: np.ndarray) -> np.ndarray:  # p, and 0 off the lattice
+            ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+            return np.where(ok, p[np.clip(i, 0, nx - 1), np.clip(j, 0, ny - 1)], 0.0)
 
         v = ((1 - ti) * (1 - tj) * g(i0, j0) + ti * (1 - tj) * g(i0 + 1, j0)
              + (1 - ti) * tj * g(i0, j0 + 1) + ti * tj * g(i0 + 1, j0 + 1))
@@ -345,8 +344,10 @@ def cell_masses(h: float, r: float, model: MPOIModel, sub: int = 8) -> np.ndarra
     by the truncation circle use an ``sub x sub`` midpoint rule; the result is normalised to
     sum 1 (that is the truncation's normalisation).
     """
+    from scipy.special import erf  # imported here: scipy costs 0.2-0.6 s at start-up
+
     R = model.support(r)
-    a = int(math.ceil(R / h + 0.5))
+    a = _half_width(h, R)
     s = math.sqrt(model.variance(r))
     c = np.arange(-a, a + 1, dtype=float)
     e = erf((np.append(c - 0.5, a + 0.5) * h) / (s * math.sqrt(2.0)))
@@ -370,6 +371,72 @@ def cell_masses(h: float, r: float, model: MPOIModel, sub: int = 8) -> np.ndarra
     return k / k.sum()
 
 
+def _half_width(h: float, support: float) -> int:
+    """Half width a [cells] of the cell-mass kernel for a lattice step h and a support [m]."""
+    return int(math.ceil(support / h + 0.5))
+
+
+class MapConvolver:
+    """``p = F_m * K`` on the R_m lattice by FFT, the map's transform kept between radii.
+
+    The arithmetic is that of ``scipy.signal.fftconvolve(F, K, mode="same")`` on the map
+    padded by the kernel's half width ``a`` (``scipy.fft.rfftn`` of both at the next fast
+    length of the full size, product, ``irfftn``, centred crop): the same numbers bit for
+    bit, without importing ``scipy.signal`` (about 1.3 s) and with the transform of the
+    padded map computed once per ``a`` instead of once per TROI radius (a third of the
+    work of each radius).
+
+    Args:
+        x, y: R_m cell centres in B [m], shapes (nx,), (ny,).
+        feasible: R_m grid, bool (nx, ny).
+        keep: Number of map transforms kept (one per kernel half width) [-].
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, feasible: np.ndarray,
+                 keep: int = 16) -> None:
+        self.x0 = float(x[0])
+        self.y0 = float(y[0])
+        self.h = float(x[1] - x[0])
+        self.feasible = np.asarray(feasible, dtype=float)
+        self._keep = int(keep)
+        self._spectra: OrderedDict[int, tuple[list[int], list[int], np.ndarray]] = \
+            OrderedDict()
+
+    def _map_spectrum(self, a: int) -> tuple[list[int], list[int], np.ndarray]:
+        """(padded map shape, FFT shape, rfftn of the padded map) for half width a."""
+        from scipy import fft as sp_fft
+
+        hit = self._spectra.get(a)
+        if hit is None:
+            f = np.pad(self.feasible, a)
+            s1 = list(f.shape)
+            shape = [s1[i] + 2 * a for i in range(2)]  # full size: s1 + (2a + 1) - 1
+            fshape = [sp_fft.next_fast_len(n, True) for n in shape]
+            hit = (s1, fshape, sp_fft.rfftn(f, fshape, axes=[0, 1]))
+            self._spectra[a] = hit
+            if len(self._spectra) > self._keep:
+                self._spectra.popitem(last=False)
+        else:
+            self._spectra.move_to_end(a)
+        return hit
+
+    def grid(self, r: float, model: MPOIModel) -> ProbabilityGrid:
+        """p on the lattice padded by the support, for a TROI radius r [m]."""
+        from scipy import fft as sp_fft
+
+        k = cell_masses(self.h, r, model)
+        a = (k.shape[0] - 1) // 2
+        s1, fshape, sp1 = self._map_spectrum(a)
+        sp2 = sp_fft.rfftn(k, fshape, axes=[0, 1])
+        ret = sp_fft.irfftn(sp1 * sp2, fshape, axes=[0, 1])
+        full = [s1[i] + k.shape[i] - 1 for i in range(2)]
+        ret = ret[:full[0], :full[1]]
+        i0, j0 = (full[0] - s1[0]) // 2, (full[1] - s1[1]) // 2
+        p = ret[i0:i0 + s1[0], j0:j0 + s1[1]].copy()  # "same": the centre (k is symmetric)
+        return ProbabilityGrid(self.x0 - a * self.h, self.y0 - a * self.h, self.h,
+                               np.clip(p, 0.0, 1.0))
+
+
 def map_probability_grid(x: np.ndarray, y: np.ndarray, feasible: np.ndarray, r: float,
                          model: MPOIModel) -> ProbabilityGrid:
     """Convolve the R_m grid with the MPOI cell masses: p for TROI centres at lattice points.
@@ -382,10 +449,8 @@ def map_probability_grid(x: np.ndarray, y: np.ndarray, feasible: np.ndarray, r: 
 
     Returns:
         ProbabilityGrid on the R_m lattice padded by the support of the distribution.
+        :class:`MapConvolver` computes the same grid and keeps the map's transform for
+        the next radius.
     """
-    h = float(x[1] - x[0])
-    k = cell_masses(h, r, model)
-    a = (k.shape[0] - 1) // 2
-    f = np.pad(np.asarray(feasible, dtype=float), a)
-    p = fftconvolve(f, k, mode="same")  # k is symmetric: convolution == correlation
-    return ProbabilityGrid(float(x[0]) - a * h, float(y[0]) - a * h, h, np.clip(p, 0.0, 1.0))
+    configure()
+    return MapConvolver(x, y, feasible, keep=1).grid(r, model)

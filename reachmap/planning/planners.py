@@ -34,11 +34,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, InfeasibleProblem, InputError
-from . import _search as ks
-from .energy import CostModel
-from .expectation import MPOIModel, check_poses, check_troi, probability_reference
-from .regions import Regions, _check_point, candidates_rm, in_rm, in_ro
+from reachmap.errors import ConfigError, InfeasibleProblem, InputError
+from reachmap.planning import _search as ks
+from reachmap.planning.energy import CostModel
+from reachmap.planning.expectation import MPOIModel, check_poses, check_troi, probability_reference
+from reachmap.planning.regions import Regions, _check_point, candidates_rm, in_rm, in_ro
+from reachmap.runtime import configure
 
 Verifier = Callable[[np.ndarray, np.ndarray], bool]
 """``verify(body_pose (3,), mpoi_world (2,)) -> bool``: can the tool satisfy EPMC?"""
@@ -122,6 +123,12 @@ class Plan:
     For Alg. a there is no close-up view: ``k2_q`` is None and the tool acts from k1, so
     ``k3`` repeats k1. For b and c, ``k3`` is the planned lower-branch pose for the TROI
     centre (eq. 14); :meth:`_Planner.replan` replaces it once the MPOI is observed.
+
+    Energies are in the cost model's energy units (:meth:`CostModel.energy_unit`). ``p`` is
+    the probability that the MPOI is reachable from k1 without moving the body, by the
+    same fast evaluator for every algorithm. Alg. a's ``expected_energy`` is not an
+    expectation but the fixed energy of its one path (:attr:`energy_is_expectation`);
+    what its lower p costs is ``success_probability``, not energy.
     """
 
     algorithm: str  # "a" | "b" | "c"
@@ -134,14 +141,27 @@ class Plan:
     k3_q: np.ndarray | None  # arm configuration flaming X_w from k3 (R_m witness) [rad]
     kmax: np.ndarray  # x_b,kmax, shape (3,)
     p: float  # p(x_b,k1) [-]
-    expected_energy: float  # E[energy] under the algorithm's run-time policy [-]
-    objective: float  # the value the planner minimised [-]
-    c0: float  # c(x0, k1)
-    cu: float  # c(k1, kmax)
-    cl: float  # c(k1, k3) + c(k3, kmax), repositioning counted as a move
+    expected_energy: float  # energy under the algorithm's run-time policy [energy units]
+    objective: float  # the value the planner minimised [energy units]
+    c0: float  # c(x0, k1) [energy units]
+    cu: float  # c(k1, kmax) [energy units]
+    cl: float  # c(k1, k3) + c(k3, kmax), repositioning counted as a move [energy units]
     cost_model: CostModel
     mpoi_model: MPOIModel
     extra: dict[str, Any] = field(default_factory=dict)
+    # What the energy and p mean for this plan (the same evaluator, p and cost model for
+    # every algorithm; filled by the planners):
+    success_probability: float = math.nan  # P[the tool reaches the MPOI where it acts] [-]
+    energy_in_place: float = math.nan  # c0 + cu: the tool acts from k1 [energy units]
+    energy_repositioned: float | None = None  # c0 + cl: the body moves to k3 first (b, c)
+
+    @property
+    def energy_is_expectation(self) -> bool:
+        """False for Alg. a: it has no close-up view and always acts from k1, so its
+        ``expected_energy`` is the fixed energy ``c0 + cu`` of its one path, whatever p is
+        (it fails, at no extra energy, with probability ``1 - p``). True for b and c:
+        ``p (c0 + cu) + (1 - p) (c0 + cl)`` over where the MPOI turns out to be (eq. 13)."""
+        return self.algorithm != "a"
 
     def to_json_dict(self) -> dict[str, Any]:
         """The ``plan`` JSON contract."""
@@ -149,6 +169,12 @@ class Plan:
             "algorithm": self.algorithm,
             "p": float(self.p),
             "expected_energy": float(self.expected_energy),
+            "expected_energy_is_expectation": self.energy_is_expectation,
+            "energy_unit": self.cost_model.energy_unit(),
+            "success_probability": float(self.success_probability),
+            "energy_if_in_place": float(self.energy_in_place),
+            "energy_if_repositioned": None if self.energy_repositioned is None
+            else float(self.energy_repositioned),
             "objective": float(self.objective),
             "costs": {"c0": float(self.c0), "cu": float(self.cu), "cl": float(self.cl)},
             "cost_model": self.cost_model.to_dict(),
@@ -206,19 +232,59 @@ def _coarse_subset(pts: np.ndarray, cell: float) -> np.ndarray:
     return hit
 
 
-_POLAR: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+_POLAR: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
 
-def _polar_of(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Radius [m] and angle [rad] of target positions (n, 2), cached per array."""
+def _polar_of(pts: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Radius [m], angle [rad] of target positions (n, 2), their order by x and the sorted
+    x [m], cached per array."""
     key = (id(pts), len(pts))
     hit = _POLAR.get(key)
     if hit is None:
-        hit = (np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0]))
+        order = np.argsort(pts[:, 0], kind="stable")
+        hit = (np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0]), order,
+               np.ascontiguousarray(pts[order, 0]))
         if len(_POLAR) > 64:
             _POLAR.clear()
         _POLAR[key] = hit
     return hit
+
+
+def _sector_box(r0: float, r1: float, ang0: float | None,
+                span: float) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) [m] of the annular sector r0 <= r <= r1, |angle - ang0| <=
+    span (the whole annulus when ang0 is None or span >= pi)."""
+    if ang0 is None or span >= math.pi:
+        return -r1, r1, -r1, r1
+    angs = [ang0 - span, ang0 + span]
+    k0 = math.ceil((ang0 - span) / (0.5 * math.pi))
+    k1 = math.floor((ang0 + span) / (0.5 * math.pi))
+    cardinal = [k * 0.5 * math.pi for k in range(k0, k1 + 1)]
+    xs = [r * math.cos(a) for r in (r0, r1) for a in angs] + [r1 * math.cos(a) for a in cardinal]
+    ys = [r * math.sin(a) for r in (r0, r1) for a in angs] + [r1 * math.sin(a) for a in cardinal]
+    return min(xs), max(xs), min(ys), max(ys)
+
+
+def _refine_points(pts: np.ndarray, rho: float, fr: float, ang0: float | None,
+                   span: float) -> np.ndarray:
+    """Indices (ascending) of the target positions with ``|radius - rho| <= fr + 1e-9`` and,
+    when ``ang0`` is given, ``|wrap(angle - ang0)| <= span``.
+
+    The same indices as testing every position (the tests are the same expressions); only
+    the positions inside the sector's bounding box (plus 1e-6 m) are tested.
+    """
+    prad, pang, order, xs = _polar_of(pts)
+    r1 = rho + fr + 1e-9
+    x_lo, x_hi, y_lo, y_hi = _sector_box(max(0.0, rho - fr - 1e-9), r1, ang0, span)
+    lo = int(np.searchsorted(xs, x_lo - 1e-6, "left"))
+    hi = int(np.searchsorted(xs, x_hi + 1e-6, "right"))
+    w = order[lo:hi]
+    w = w[(pts[w, 1] >= y_lo - 1e-6) & (pts[w, 1] <= y_hi + 1e-6)]
+    keep = np.abs(prad[w] - rho) <= fr + 1e-9
+    if ang0 is not None:
+        dang = np.abs((pang[w] - ang0 + math.pi) % (2 * math.pi) - math.pi)
+        keep &= dang <= span
+    return np.sort(w[keep])
 
 
 def _wrap(a: float) -> float:
@@ -239,6 +305,7 @@ class _Planner:
             mpoi: MPOI model (default sigma2 = r_w, truncated to the TROI).
             search: Candidate grids and tolerances.
         """
+        configure()
         if not isinstance(regions, Regions):
             raise ConfigError("regions must implement the Regions protocol")
         self.regions = regions
@@ -246,15 +313,16 @@ class _Planner:
         self.mpoi = mpoi if mpoi is not None else MPOIModel()
         self.search = search if search is not None else SearchConfig()
         self._yaws = _yaw_grid(self.search.yaw_step_deg)
+        self._yaw_cache: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, bool]] = {}
         self._p_key: tuple | None = None
         self._p_val: np.ndarray | None = None
 
     @classmethod
     def from_map_file(cls, path: str, *, expected_sha256: str | None = None,
                       force: bool = False, **kwargs: Any) -> _Planner:
-        """Load a map file once (``reachmap.mapio.load_map``) and build a planner on it."""
-        from ..mapio import load_map  # the map I/O module; imported only when used
-        from .regions import MapRegions
+        """Load a map file once (``reachmap.io.hdf5.load_map``) and build a planner on it."""
+        from reachmap.io.hdf5 import load_map  # the map I/O module; imported only when used
+        from reachmap.planning.regions import MapRegions
 
         return cls(MapRegions(load_map(path, expected_sha256=expected_sha256, force=force)),
                    **kwargs)
@@ -289,7 +357,6 @@ class _Planner:
         power, beta, gamma = self._cp
         starts = np.ascontiguousarray(starts, dtype=np.float64)
         tx, ty = float(target[0]), float(target[1])
-        y1, y3, add = self._yaw_sets(float(starts[0, 2]), float(end[2]))
         if self._fast:
             rlo, rhi = reg.rm_annulus()
             vals, firsts, poses, found = ks.fast_two_leg_batch(
@@ -304,6 +371,7 @@ class _Planner:
             poses = np.empty((len(starts), 3))
             miss = np.arange(len(starts))
         rmin, rmax = reg.rm_radial_range()
+        _, y3, add = self._yaw_sets(float(starts[0, 2]), float(end[2]))
         v, f, p = ks.two_leg_batch(np.ascontiguousarray(starts[miss]), end, tx, ty, forced,
                                    include_start, reg.rm_spec(), reg.rm_boundary(),
                                    reg.rm_enclosing(), y3, add, self._hs(), rmin, rmax, power,
@@ -312,14 +380,21 @@ class _Planner:
         return vals, firsts, poses
 
     def _yaw_sets(self, a_first: float, a_end: float) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(k1 yaws, x3 yaws, add the start yaw to the x3 yaws)."""
+        """(k1 yaws, x3 yaws, add the start yaw to the x3 yaws), cached per pair of yaws
+        (the arrays are shared: callers do not modify them)."""
         if self.regions.yaw_free and self.cost.beta == 0:
             return np.array([a_first]), np.array([a_end]), False
-        # with beta > 0 the yaw term is convex (spreading a turn over moves is cheaper),
-        # so even yaw-free regions search the yaw grid
-        y1 = np.unique(np.concatenate([self._yaws, [_wrap(a_first), _wrap(a_end)]]))
-        y3 = np.unique(np.concatenate([self._yaws, [_wrap(a_end)]]))
-        return y1, y3, True
+        key = (a_first, a_end)
+        hit = self._yaw_cache.get(key)
+        if hit is None:
+            # with beta > 0 the yaw term is convex (spreading a turn over moves is cheaper),
+            # so even yaw-free regions search the yaw grid
+            y1 = np.unique(np.concatenate([self._yaws, [_wrap(a_first), _wrap(a_end)]]))
+            y3 = np.unique(np.concatenate([self._yaws, [_wrap(a_end)]]))
+            if len(self._yaw_cache) >= 256:
+                self._yaw_cache.clear()
+            hit = self._yaw_cache[key] = (y1, y3, True)
+        return hit
 
     def _pvals(self, pts: np.ndarray, r: float) -> np.ndarray:
         key = (id(pts), float(r), self.mpoi)
@@ -483,18 +558,26 @@ class _Planner:
                    k3: np.ndarray, p: float, c0: float, cu: float, cl: float,
                    objective: float, extra: dict[str, Any]) -> Plan:
         if self.algorithm == "a":
+            # no close-up view: the tool acts from k1 whatever the MPOI; it reaches the
+            # MPOI with probability p, and the energy is that of the one path
             k2_q, cam = None, None
             k3_q = self.regions.rm_witness(k1, t[:2])
             expected = c0 + cu
+            success, repositioned = p, None
         else:
+            # the close-up view finds the MPOI; the tool acts from k1 (probability p) or
+            # from the re-planned k3: the MPOI is always reached (by the maps)
             k2_q = self.regions.ro_witness(k1, t)
             cam = self.regions.camera_pose_world(k1, k2_q) \
                 if hasattr(self.regions, "camera_pose_world") else None
             k3_q = self.regions.rm_witness(k3, t[:2])
             expected = c0 + p * cu + (1.0 - p) * cl
+            success, repositioned = 1.0, float(c0 + cl)
         return Plan(self.algorithm, x0.copy(), t.copy(), k1.copy(), k2_q, cam, k3.copy(), k3_q,
                     xm.copy(), float(p), float(expected), float(objective), float(c0),
-                    float(cu), float(cl), self.cost, self.mpoi, extra)
+                    float(cu), float(cl), self.cost, self.mpoi, extra,
+                    success_probability=float(success), energy_in_place=float(c0 + cu),
+                    energy_repositioned=repositioned)
 
 
 class DeterministicPlanner(_Planner):
@@ -556,16 +639,13 @@ class _TwoStagePlanner(_Planner):
             rel = t[:2] - best["k1"][:2]
             rho = float(np.hypot(*rel))
             fr = self.search.refine_radius
-            prad, pang = _polar_of(pts)
-            keep = np.abs(prad - rho) <= fr + 1e-9
+            ang0, span = None, math.pi
             if rho > fr:
                 c, s = math.cos(a), math.sin(a)
                 ang0 = math.atan2(-s * rel[0] + c * rel[1], c * rel[0] + s * rel[1])
                 span = float(np.max(np.abs(np.angle(np.exp(1j * (yf - a)))))) \
                     + math.asin(min(1.0, fr / rho)) + 1e-6
-                dang = np.abs((pang - ang0 + math.pi) % (2 * math.pi) - math.pi)
-                keep &= dang <= span
-            idx = np.nonzero(keep)[0]
+            idx = _refine_points(pts, rho, fr, ang0, span)
             ctx_f = (np.ascontiguousarray(pts[idx]), np.ascontiguousarray(pv[idx]), *ctx[2:])
             ref = self._bnb(ctx_f, yf, best["k1"][:2], best["E"]) if len(idx) else None
             if ref is not None and ref["E"] < best["E"]:
@@ -605,6 +685,33 @@ class _TwoStagePlanner(_Planner):
             e = c0[take] + g
         return e, g, x3
 
+    @staticmethod
+    def _first_incumbent(lb: np.ndarray, tighten: Callable[[np.ndarray], None]) -> np.ndarray:
+        """Tighten the 64 smallest bounds; the candidate (1,) with the smallest of them.
+
+        The set and the choice are those of ``numpy.argpartition(lb, 64)[:64]`` followed by
+        ``argmin``: a one-pass selection gives the set when it is unambiguous (the 64-th
+        smallest bound below the 65-th) and argpartition decides otherwise, and when the
+        smallest tightened bound is tied (argmin then takes argpartition's order).
+        """
+        if len(lb) <= 64:
+            head = np.arange(len(lb))
+            tighten(head)
+            return np.array([int(head[np.argmin(lb[head])])])
+        head, sure = ks.smallest(lb, 64)
+        if not sure:
+            head = np.argpartition(lb, 64)[:64]
+        before = lb[head].copy()
+        tighten(head)
+        hv = lb[head]
+        k = int(np.argmin(hv))
+        if sure and np.count_nonzero(hv == hv[k]) > 1:
+            old = lb.copy()
+            old[head] = before
+            head = np.argpartition(old, 64)[:64]  # the same set, in argpartition's order
+            k = int(np.argmin(lb[head]))
+        return np.array([int(head[k])])
+
     def _bnb(self, ctx: tuple, yaws: np.ndarray, center: np.ndarray | None,
              ub: float) -> dict[str, Any] | None:
         """Best-first branch-and-bound over (point, yaw) candidates; None if none beats ub.
@@ -626,13 +733,17 @@ class _TwoStagePlanner(_Planner):
         if not np.isfinite(lb).any():
             return None
         known: dict[int, tuple[float, float, np.ndarray]] = {}
+        is_known = np.zeros(len(lb), dtype=bool)
+        e_known = np.full(len(lb), np.inf)  # exact objective of the evaluated candidates
 
         def evaluate(take: np.ndarray) -> None:
-            take = np.array([k for k in take if int(k) not in known], dtype=np.int64)
+            take = take[~is_known[take]]
             if len(take):
                 e, g, x3 = self._exact(ctx, yaws, lbs, take)
                 for k, ek, gk, xk in zip(take, e, g, x3, strict=True):
                     known[int(k)] = (float(ek), float(gk), xk)
+                is_known[take] = True
+                e_known[take] = e
 
         # phase 1: the minimum (to within gap_tol)
         gap = max(self.search.gap_tol, 1e-12)
@@ -648,30 +759,58 @@ class _TwoStagePlanner(_Planner):
             tight[sel] = True
 
         # a good first incumbent: tighten the 64 smallest bounds, evaluate the best of them
-        head = np.argpartition(lb, 64)[:64] if len(lb) > 64 else np.arange(len(lb))
-        tighten(head)
-        first = np.array([int(head[np.argmin(lb[head])])])
+        first = self._first_incumbent(lb, tighten)
         best_e = ub
         if lb[first[0]] < ub - gap:
             evaluate(first)
             best_e = min(ub, known[int(first[0])][0])
+        # every candidate that could still win; their bounds are tightened lazily, in
+        # increasing loose bound, as far as the choice of the next ones needs them (the
+        # tight bound is never below the loose one): the same candidates, in the same
+        # order, as tightening all of them first
         cand = np.nonzero(lb < best_e - gap)[0]
-        tighten(cand)  # once, for every candidate that could still win
+        every = cand
+        if euclid:
+            loose_order = cand[np.argsort(lb[cand], kind="stable")]
+        else:  # no tighter bound: every bound is final
+            tight[cand] = True
+            loose_order = cand[:0]
+        pos, batch = 0, 256
         step = 4
         while True:
-            cand = cand[lb[cand] < best_e - gap]
-            cand = np.array([k for k in cand if int(k) not in known], dtype=np.int64)
+            thr = best_e - gap
+            cand = cand[lb[cand] < thr]
+            cand = cand[~is_known[cand]]
             if len(cand) == 0:
                 break
-            take = cand[np.argsort(lb[cand], kind="stable")[:step]]
+            while True:
+                while pos < len(loose_order) and tight[loose_order[pos]]:
+                    pos += 1
+                low = lb[loose_order[pos]] if pos < len(loose_order) else math.inf
+                if low >= thr:
+                    break  # no candidate left loose can be below the threshold
+                done = cand[tight[cand]]
+                if np.count_nonzero(lb[done] < low) >= step:
+                    break  # the `step` smallest are tight and below every loose bound
+                tighten(loose_order[pos: pos + batch])
+                pos += batch
+                batch = min(2 * batch, 8192)
+            done = cand[tight[cand]]
+            done = done[lb[done] < thr]
+            if len(done) == 0:
+                break
+            take = done[np.argsort(lb[done], kind="stable")[:step]]
             step = min(4 * step, self.search.chunk)
             evaluate(take)
-            best_e = min(best_e, min(known[int(k)][0] for k in take))
+            best_e = min(best_e, float(e_known[take].min()))
         if not known or not math.isfinite(best_e):
             return None
         e_min = min(v[0] for v in known.values())
         if e_min > ub:
             return None
+        # the ties of phase 2 are read from tight bounds wherever they were all tightened
+        rest = every[~tight[every]]
+        tighten(rest[lb[rest] <= e_min + tol])
         # phase 2: the cheapest first move among the ties
         ties = np.nonzero(lb <= e_min + tol)[0]
         ties = ties[np.argsort(c0[ties], kind="stable")]

@@ -27,17 +27,18 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import ConfigError, InfeasibleProblem, InputError
-from ..maps import ReachMap
-from . import _geometry as geo
-from .expectation import (
+from reachmap.errors import ConfigError, InfeasibleProblem, InputError
+from reachmap.maps import ReachMap
+from reachmap.planning import _geometry as geo
+from reachmap.planning.expectation import (
+    MapConvolver,
     MPOIModel,
     ProbabilityGrid,
     check_poses,
     check_troi,
-    map_probability_grid,
     ring_probability_exact,
 )
+from reachmap.runtime import configure
 
 
 @runtime_checkable
@@ -154,6 +155,7 @@ class MapRegions:
             cache_size: Number of probability grids (one per TROI radius and MPOI model)
                 kept in memory.
         """
+        configure()
         m, o = reach_map.manipulation, reach_map.observation
         for name, g in (("manipulation", m), ("observation", o)):
             if len(g.x) < 2 or len(g.y) < 2:
@@ -179,6 +181,7 @@ class MapRegions:
         self._ro_cache: dict[int, tuple[tuple, np.ndarray, np.ndarray]] = {}
         self._p_cache: OrderedDict[tuple, ProbabilityGrid] = OrderedDict()
         self._cache_size = int(cache_size)
+        self._convolver: MapConvolver | None = None  # made on the first probability grid
         self._eroded: dict[int, MapRegions] = {}
 
     # -- radius and layers
@@ -245,12 +248,16 @@ class MapRegions:
 
     # -- probability (fast path)
     def probability_grid(self, r: float, model: MPOIModel) -> ProbabilityGrid:
-        """Cached convolution of R_m with the MPOI cell masses for radius r [m]."""
+        """Cached convolution of R_m with the MPOI cell masses for radius r [m]
+        (:func:`~reachmap.planning.expectation.map_probability_grid`, computed only for the
+        radii asked for; the map's Fourier transform is kept between radii)."""
         key = (float(r), model.variance(r), model.truncation)
         g = self._p_cache.get(key)
         if g is None:
-            m = self.map.manipulation
-            g = map_probability_grid(m.x, m.y, m.feasible, float(r), model)
+            if self._convolver is None:
+                m = self.map.manipulation
+                self._convolver = MapConvolver(m.x, m.y, m.feasible)
+            g = self._convolver.grid(float(r), model)
             self._p_cache[key] = g
             if len(self._p_cache) > self._cache_size:
                 self._p_cache.popitem(last=False)
@@ -352,6 +359,7 @@ class RingRegions:
 
         ``resolution`` [m] is the spacing of the polar candidate grids.
         """
+        configure()
         vals = dict(ro_in=ro_in, ro_out=ro_out, rm_in=rm_in, rm_out=rm_out,
                     resolution=resolution)
         for k, v in vals.items():

@@ -18,7 +18,7 @@ Scenario (exact definitions, also in docs/planner.md)
   (``c0 + c_u`` or ``c0 + c_l``), averaged over all N instances of a path length.
 * Success: the pluggable ``verify(body_pose, mpoi) -> bool`` at the pose the tool acts
   from. For rings it is the geometric ring test; for maps it must be the IK-based EPMC
-  verifier of the robot (``reachmap.reach.epmc_verifier``); grid membership is only a
+  verifier of the robot (``reachmap.analysis.reach.epmc_verifier``); grid membership is only a
   clearly labelled fallback.
 * Random numbers: one ``numpy.random.default_rng(seed)`` draws, in this order, the centres
   (N, 2), the radii (N,), the MPOI radial and angular uniforms (N,) each, theta_s (N,),
@@ -28,6 +28,7 @@ Scenario (exact definitions, also in docs/planner.md)
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -35,11 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, ReachmapError
-from .energy import CostModel
-from .expectation import MPOIModel
-from .planners import SearchConfig, Verifier, make_planner
-from .regions import MapRegions, Regions, RingRegions, in_rm
+from reachmap.errors import ConfigError, ReachmapError
+from reachmap.planning.energy import CostModel
+from reachmap.planning.expectation import MPOIModel
+from reachmap.planning.planners import SearchConfig, Verifier, make_planner
+from reachmap.planning.regions import MapRegions, Regions, RingRegions, in_rm
+from reachmap.runtime import configure
 
 PATH_LENGTHS = (2.75, 3.25, 3.75, 4.25, 4.75)
 START_YAWS = ("random", "facing")
@@ -165,7 +167,7 @@ def grid_membership_verifier(regions: Regions) -> Verifier:
 
 def default_verifier(regions: Regions) -> tuple[Verifier, str]:
     """(verifier, label): the ring test for rings; for maps the arm's IK-based EPMC check
-    (``reachmap.reach.epmc_verifier`` on the robot the map was built from, seeded by the
+    (``reachmap.analysis.reach.epmc_verifier`` on the robot the map was built from, seeded by the
     map's witnesses); the grid-membership fallback only when that robot cannot be rebuilt
     (for example the synthetic test map), labelled as such."""
     if isinstance(regions, RingRegions):
@@ -176,7 +178,7 @@ def default_verifier(regions: Regions) -> tuple[Verifier, str]:
             why = "the map carries no URDF"
         else:
             try:
-                from ..reach import epmc_verifier, robot_model_from_map
+                from reachmap.analysis.reach import epmc_verifier, robot_model_from_map
 
                 robot = robot_model_from_map(regions.map)
                 return epmc_verifier(robot, regions.map), "epmc_ik"
@@ -346,6 +348,19 @@ def _payload(regions: Regions, sc: Scenarios, cost: CostModel, mpoi: MPOIModel,
         return None  # an unpicklable custom verifier: run in this process
 
 
+def auto_workers() -> int:
+    """Worker processes for ``workers=0``: the CPU cores this process may run on [-].
+
+    The TROIs are independent, so they are what parallelises well; a single plan is a chain
+    of short kernels and Python steps that threads hardly speed up (docs/planner.md,
+    *Speed of the study*).
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def run_study(regions: Regions, cfg: StudyConfig | None = None,
               cost: CostModel | None = None, mpoi: MPOIModel | None = None,
               search: SearchConfig | None = None, verify: Verifier | None = None,
@@ -367,8 +382,14 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
         algorithms: Subset of ("a", "b", "c").
         progress: Called with (done, total) after each TROI (single process only).
         workers: Worker processes (spawned; the context is pickled, the default map
-            verifier is rebuilt in each); the numbers do not depend on it.
+            verifier is rebuilt in each); the numbers do not depend on it. 0 means one
+            per CPU core this process may use (:func:`auto_workers`).
     """
+    configure()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ConfigError(f"study: workers must be an integer >= 0, got {workers!r}")
+    if workers == 0:
+        workers = auto_workers()
     cfg = cfg or StudyConfig()
     cost = cost or CostModel()
     mpoi = mpoi or MPOIModel()

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from ..maps import ManipulationMap, ObservationMap, ReachMap
+from reachmap.maps import ManipulationMap, ObservationMap, ReachMap
 
 
 def _sector(px: np.ndarray, py: np.ndarray, base: tuple[float, float], r_in: float,

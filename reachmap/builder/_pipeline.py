@@ -1,0 +1,310 @@
+"""The build as a pipeline: :data:`DEFAULT_PIPELINE` (the stages in the order they run),
+the driver that runs each stage over its layers (:func:`_run_stage`: checkpoint, open
+the layer, its passes, save), and :func:`build_maps`.
+
+To add, remove or reorder a pass, edit the list (or give :func:`build_maps` your own);
+``docs/algorithm.md`` says what each pass adds. A build is deterministic for a given
+config and pipeline, so an interrupted build resumed from its checkpoints (one per stage
+and layer, see :class:`~reachmap.builder._passes.Stage`) makes the same map.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reachmap import __version__
+from reachmap.builder._checkpoints import _Checkpoints
+from reachmap.builder._config import BuildConfig
+from reachmap.builder._context import MANIP, OBS, _Build, _free_cache
+from reachmap.builder._layers import _Layer
+from reachmap.builder._passes import (
+    Backward,
+    Branch,
+    Cascade,
+    ManipForward,
+    Mirror,
+    ObsForward,
+    Stage,
+    Step,
+    Turn,
+    manip_layer,
+    radii_down,
+    radii_down_then_up,
+    radii_up,
+)
+from reachmap.builder._sampling import _grid_axes, _sample_forward
+from reachmap.builder.progress import ProgressFn, _Reporter
+from reachmap.errors import ConfigError
+from reachmap.maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
+from reachmap.model.robot import RobotModel
+from reachmap.model.symmetry import mirror_index, mirror_signs
+from reachmap.runtime import configure
+
+DEFAULT_PIPELINE: tuple[Stage, ...] = (
+    Stage("manipulation", MANIP, (ManipForward(), Mirror()), manip_layer, fresh=True,
+          cost=(97.0, 0.0)),
+    Stage("observation", OBS, (ObsForward(),), radii_up, fresh=True, cost=(47.0, 31.0)),
+    Stage("observation_back", OBS, (Backward(),), radii_down, cost=(21.0, 21.0)),
+    Stage("observation_last", OBS, (Branch(), Turn(), Mirror()), radii_up, cost=(19.0, 19.0)),
+    Stage("observation_cascade", OBS, (Cascade("observation_last"),), radii_down_then_up,
+          cost=(3.0, 3.0)),
+)
+"""The default build, in the order it runs: R_m (forward samples, flood, closure, then
+the mirror pass); R_o per radius upwards (forward samples and the previous layer's
+witnesses, flood, closure); R_o backward over the radii; the last R_o passes per radius
+(another IK branch nearby, the turned branch, the mirror); the cascade of what the last
+passes found over the radii.
+
+The stages' ``cost`` (seconds per layer: first, others) are the mean of two default builds
+on a 2-core machine (2026-12-21, ``extra["stages"]``), each scaled to the first one's
+total: 958.6 s shared with four other jobs (load 11-13) and 258.6 s nearly alone (load
+3-6); with them the remaining-time estimate was within 0.75-1.44 of the time really left
+from a quarter of the way on, in both (simulated on their per-layer times). Only the
+ratios matter."""
+
+SAMPLING_COST = 4.0
+"""Estimated seconds of the forward sampling on the default build (progress weight)."""
+
+
+def _label(b: _Build, stage: Stage, step: Step, passes: Sequence[Any]) -> str:
+    """What a person reads while a stage works on a layer: ``R_o r=0.25: backward``."""
+    what = "R_m" if stage.map == MANIP else f"R_o r={b.radii[step.k]:.2f}"
+    names = ", ".join(p.name for p in passes)
+    if step.src is not None:
+        names += f" from r={b.radii[step.src]:.2f}"
+    return f"{what}: {names}"
+
+
+def _count(b: _Build, which: str) -> int:
+    """Feasible cells of map ``which`` as its layers stand (layers not built: 0)."""
+    lays = [b.manip] if which == MANIP else b.obs
+    return sum(int(lay.feasible.sum()) for lay in lays if lay is not None)
+
+
+def _run_stage(b: _Build, stage: Stage, ck: _Checkpoints, rep: _Reporter) -> dict[str, Any]:
+    """Run one stage on every layer of its order: each layer from its checkpoint if there
+    is one, else opened (empty or continued), worked on by each enabled pass in turn and
+    checkpointed; then each pass's ``finish``. Returns the stage's statistics."""
+    b.before[stage.name] = list(b.obs)
+    passes = [p for p in stage.passes if p.enabled(b)]
+    stats: dict[str, Any] = {"stage": stage.name, "passes": [p.name for p in passes],
+                             "seconds": 0.0, "seconds_layers": [], "gained": 0,
+                             "gained_by_pass": {p.name: 0 for p in passes}}
+    if not passes:
+        return stats
+    t0 = time.perf_counter()
+    n0 = _count(b, stage.map)
+    for p in passes:
+        p.prepare(b)
+    for step in stage.order(b):
+        t_step = time.perf_counter()
+        label = _label(b, stage, step, passes)
+        before = None if stage.fresh else b.layer(stage.map, step.k)
+
+        def compute(step: Step = step, label: str = label) -> _Layer:
+            t = time.perf_counter()
+            if not stage.fresh:
+                w = b.open_continuation(stage.map, step.k)
+            elif stage.map == MANIP:
+                w = b.open_manip()
+            else:
+                w = b.open_obs(step.k)
+            w.on_cells = lambda n: rep.note(label, f"{n} cells")
+            for p in passes:
+                n = w.count()
+                p.apply(b, w, step)
+                stats["gained_by_pass"][p.name] += w.count() - n
+            lay = w.flood.layer
+            lay.seconds += time.perf_counter() - t
+            return lay
+
+        rep.note(label, "started")
+        lay = ck.layer(stage.checkpoint(step), compute)
+        if before is not None:
+            for p in passes:
+                p.finish(b, step, before, lay)
+        b.set_layer(stage.map, step.k, lay)
+        stats["seconds_layers"].append(time.perf_counter() - t_step)
+        rep.done(label, f"{int(lay.feasible.sum())} feasible cells")
+    stats["seconds"] = time.perf_counter() - t0
+    stats["gained"] = _count(b, stage.map) - n0
+    return stats
+
+
+def _stage_steps(b: _Build, pipeline: Sequence[Stage]) -> list[float]:
+    """The progress weights of a build: the sampling, then every layer of every enabled
+    stage, in the order they run."""
+    w = [SAMPLING_COST]
+    for stage in pipeline:
+        if stage.enabled(b):
+            w += [stage.cost[0 if j == 0 else 1] for j in range(len(stage.order(b)))]
+    return w
+
+
+def _check_pipeline(pipeline: Sequence[Stage]) -> None:
+    names = [s.name for s in pipeline]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConfigError(f"pipeline: stage names must be unique (their checkpoints' names), "
+                          f"got {', '.join(dup)} more than once")
+    if not any(s.map == MANIP and s.fresh for s in pipeline) or not any(
+            s.map == OBS and s.fresh for s in pipeline):
+        raise ConfigError("pipeline: needs a forward (fresh) stage for each map")
+
+
+def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+               cfg: BuildConfig | None = None, progress: ProgressFn | None = None,
+               checkpoint_dir: str | os.PathLike | None = None,
+               pipeline: Sequence[Stage] = DEFAULT_PIPELINE) -> ReachMap:
+    """Build both maps of ``robot``.
+
+    With ``cfg.floods`` = n > 1, n independent builds (seeds ``cfg.seed`` ... ``cfg.seed +
+    n - 1``, every one on the grid that the first one's forward samples fix) are merged
+    cell by cell (:func:`reachmap.builder.merge_maps`); the first is the build that
+    ``floods`` = 1 makes.
+
+    Args:
+        robot: the robot model.
+        urdf_text, toml_text, robot_sha256: the robot's source texts and their hash, stored
+            in the map so that it alone suffices to re-check every witness.
+        cfg: build parameters (default ``BuildConfig()``).
+        progress: called as ``progress(stage, done, total, info)``: ``stage`` says which
+            layer and passes, ``done`` of ``total`` work units (the estimated cost of the
+            sampling and of every layer of every stage, all floods) are finished;
+            ``done`` = ``total`` only once the map is complete. Calls with an unchanged
+            ``done`` report progress within a layer.
+        checkpoint_dir: folder for per-layer checkpoints; a build restarted with the same
+            folder, robot, config and pipeline resumes where it stopped (flood f > 0 in
+            its sub-folder ``flood_f``).
+        pipeline: the stages, in the order they run.
+
+    Raises:
+        ConfigError: a pipeline with two stages of one name, or without a forward stage
+            for each map.
+    """
+    configure()
+    cfg = BuildConfig() if cfg is None else cfg
+    _check_pipeline(pipeline)
+    rep = _Reporter(progress)
+    if cfg.floods == 1:
+        m = _build_one(robot, urdf_text, toml_text, robot_sha256, cfg, rep, checkpoint_dir,
+                       pipeline)
+        rep.finish("maps", "done")
+        return m
+    from reachmap.builder.merge import merge_maps
+
+    t0 = time.perf_counter()
+    n = cfg.floods
+    rep.floods = n
+    parts: list[ReachMap] = []
+    for f in range(n):
+        sub = replace(cfg, floods=1, seed=cfg.seed + f)
+        if f > 0:  # on the first flood's grid (its cell centres, moved a quarter cell
+            # inwards: _grid_axis rounds them outwards to the same centres)
+            x0, x1, y0, y1 = parts[0].extra["extent"]
+            e = 0.25 * cfg.grid.resolution
+            sub = replace(sub, grid=replace(cfg.grid, extent=(x0 + e, x1 - e, y0 + e, y1 - e)))
+        rep.flood = f
+        ck = None
+        if checkpoint_dir is not None:
+            ck = Path(checkpoint_dir) if f == 0 else Path(checkpoint_dir) / f"flood_{f}"
+        parts.append(_build_one(robot, urdf_text, toml_text, robot_sha256, sub, rep, ck,
+                                pipeline))
+    m = merge_maps(parts)
+    m.config["build"] = cfg.to_dict()
+    m.extra["seconds_total"] = time.perf_counter() - t0
+    m.extra["flood_seeds"] = [cfg.seed + f for f in range(n)]
+    rep.finish("maps", f"{n} floods merged")
+    return m
+
+
+def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+               cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
+               pipeline: Sequence[Stage]) -> ReachMap:
+    """One build (one flood) of both maps: :func:`build_maps` with ``cfg.floods`` = 1."""
+    t_start = time.perf_counter()
+    samples = _sample_forward(robot, cfg)
+    # left-right symmetry of the arm: the signs that mirror a configuration (None: none)
+    # (a symmetric arm gets a grid symmetric about y = 0, with or without the mirror pass)
+    signs = mirror_signs(robot.chain, [(robot.tool, robot.tool_axis), (robot.camera, None)])
+    x, y = _grid_axes(robot, cfg, samples, signs is not None)
+    jm = mirror_index(y) if signs is not None and cfg.mirror else None
+    b = _Build(robot, cfg, samples, x, y, signs, jm, _free_cache(robot, cfg))
+    meta = {"robot_sha256": robot_sha256, "build": cfg.to_dict(), "x0": float(x[0]),
+            "y0": float(y[0]), "shape": list(b.shape), "reachmap_version": __version__,
+            "pipeline": [s.describe() for s in pipeline]}
+    ck = _Checkpoints(checkpoint_dir, meta, b.shape, b.nq)
+    rep.start(_stage_steps(b, pipeline))
+    rep.done("forward sampling", f"{samples.n_free} collision-free samples")
+    stages = [_run_stage(b, stage, ck, rep) for stage in pipeline]
+    return _assemble(b, urdf_text, toml_text, robot_sha256, stages, pipeline,
+                     time.perf_counter() - t_start)
+
+
+def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
+              stages: list[dict[str, Any]], pipeline: Sequence[Stage], seconds: float
+              ) -> ReachMap:
+    """The map record of a finished build, its config and statistics."""
+    robot, cfg, x, y = b.robot, b.cfg, b.x, b.y
+    lay_m = b.layer(MANIP, 0)
+    layers_o = [b.layer(OBS, k) for k in range(len(b.radii))]
+
+    def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        qual = np.where(lay.feasible, lay.quality, np.nan)
+        return lay.feasible.copy(), lay.q.copy(), qual
+
+    fm, qm, qualm = finish(lay_m)
+    fo = np.stack([finish(lay)[0] for lay in layers_o])
+    qo = np.stack([finish(lay)[1] for lay in layers_o])
+    qualo = np.stack([finish(lay)[2] for lay in layers_o])
+    border = bool(fm[[0, -1], :].any() or fm[:, [0, -1]].any() or fo[:, [0, -1], :].any()
+                  or fo[:, :, [0, -1]].any())
+    config = robot.config.to_dict()
+    config["grid"] = cfg.grid.to_dict()
+    config["build"] = cfg.to_dict()
+    config["collision_model"] = {
+        "pairs": len(robot.geom.collisionPairs) if cfg.collision else 0,
+        "ground_slab": True, "gjk_warm_start": False, "contacts": True,
+        "excluded_in_contact_at_reference": [list(p) for p in robot.excluded_pairs],
+        "occlusion_boxes": list(robot.body_boxes.names),
+    }
+    cascade = next(({"seconds": s["seconds"], "gained": s["gained"]} for s in stages
+                    if s["stage"] == "observation_cascade"), {"seconds": 0.0, "gained": 0})
+    extra = {
+        "seconds_total": seconds,
+        "seconds_manipulation": lay_m.seconds,
+        "seconds_observation": [lay.seconds for lay in layers_o],
+        "seconds_closure_manipulation": lay_m.seconds_closure,
+        "seconds_closure_observation": [lay.seconds_closure for lay in layers_o],
+        "solves_manipulation": lay_m.solves,
+        "solves_observation": [lay.solves for lay in layers_o],
+        "forward_samples": b.samples.n_free,
+        "cascade_observation": cascade,  # time [s] and R_o cells the cascade added
+        "pipeline": [s.describe() for s in pipeline],
+        "stages": stages,  # per stage: time [s] (and per layer), cells added (per pass)
+        "mirror_signs": None if b.signs is None else [int(v) for v in b.signs],
+        "feasible_touches_grid_border": border,
+        "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],
+        "quality_definition": {
+            "manipulation": "min(joint-limit margin, distance-band margin, 1 - angle/tol)",
+            "observation": "min(joint-limit margin, coverage margin / r, (ratio-delta)/delta)",
+        },
+    }
+    return ReachMap(
+        robot=robot.config.name, robot_sha256=robot_sha256, urdf_text=urdf_text,
+        toml_text=toml_text, config=config, joint_names=robot.joint_names,
+        manipulation=ManipulationMap(x=x.copy(), y=y.copy(), feasible=fm, q=qm, quality=qualm),
+        observation=ObservationMap(x=x.copy(), y=y.copy(), r=b.radii.copy(), feasible=fo,
+                                   q=qo, quality=qualo),
+        collision_checked=cfg.collision,
+        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        reachmap_version=__version__, schema_version=SCHEMA_VERSION, extra=extra,
+    )

@@ -1,0 +1,166 @@
+"""Forward sampling: random arm configurations, the ground cells their flame axis and
+optical axis hit (the seeds of the first layers, :class:`_Samples`), and the grid extent
+they fix ("everything the arm can reach", :func:`_grid_axes`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from reachmap.builder._config import BuildConfig
+from reachmap.constraints.nsv import _area_ratio
+from reachmap.errors import ReachmapError
+from reachmap.model.kinematics import fk_batch
+from reachmap.model.robot import RobotModel
+
+
+@nb.njit(cache=True, parallel=True)
+def _ratio_batch(T, pts, r, fx, fy, cx, cy, w, h):
+    n = T.shape[0]
+    out = np.empty(n)
+    for i in nb.prange(n):
+        out[i] = _area_ratio(T[i], fx, fy, cx, cy, w, h, pts[i, 0], pts[i, 1], r)
+    return out
+
+
+def _grid_axis(lo: float, hi: float, res: float) -> np.ndarray:
+    i0, i1 = math.floor(lo / res), math.ceil(hi / res)
+    return np.round(np.arange(i0, i1 + 1) * res, 9)
+
+
+def _free_samples(collides: Callable[[np.ndarray], np.ndarray] | None, Q: np.ndarray,
+                  used: np.ndarray, n_lead: int) -> np.ndarray:
+    """Which forward samples the build keeps: collision-free ones among the ``used``
+    samples and among the leading samples, enough of them for ``n_lead`` collision-free
+    ones (restarts). Only those are checked, so the kept samples, in their order, are the
+    same as if every sample had been checked.
+
+    Args:
+        collides: ``robot.collides`` (None: collisions ignored, every sample is free).
+        Q: samples [rad], shape (n, nq).
+        used: bool, shape (n,): the samples with a ground hit.
+        n_lead: collision-free leading samples wanted.
+
+    Returns:
+        bool, shape (n,): checked and collision-free (False for samples not checked).
+    """
+    n = len(Q)
+    checked = np.zeros(n, dtype=bool)
+    free = np.zeros(n, dtype=bool)
+    todo = used.copy()
+    lead = min(n, 2 * n_lead + 64)
+    while True:
+        todo[:lead] = True
+        todo &= ~checked  # a longer lead checks only the samples not checked yet
+        idx = np.nonzero(todo)[0]
+        free[idx] = True if collides is None else ~collides(Q[idx])
+        checked |= todo
+        if lead == n or free[:lead].sum() >= n_lead:
+            return free
+        lead = min(n, 2 * lead)
+
+
+@dataclass
+class _Samples:
+    """The forward samples a build keeps (collision-free ones only)."""
+
+    P: np.ndarray  # (a, 3) ground hits of the flame axis near the EPMC band [m]
+    Qm: np.ndarray  # (a, nq) their configurations [rad]
+    G: np.ndarray  # (b, 3) ground hits of the optical axis, disc seen well enough [m]
+    Qo: np.ndarray  # (b, nq) their configurations [rad]
+    Tk: np.ndarray  # (b, 4, 4) their camera poses in B
+    lead: np.ndarray  # (c, nq) the leading collision-free samples: the closures' pools
+    restarts: np.ndarray  # (d, nq) the first of them: random restarts of frontier cells
+    n_free: int  # samples checked and collision-free
+
+
+def _sample_forward(robot: RobotModel, cfg: BuildConfig) -> _Samples:
+    """Draw ``cfg.n_samples`` configurations uniformly within the joint limits (random
+    stream ``default_rng(cfg.seed)``) and keep the collision-free ones that hit the ground
+    usefully: the flame axis within [0.5 eps_min, 1.5 eps_max] of the tip (R_m), the
+    optical axis from above, the smallest TROI seen at >= half the area ratio (R_o)."""
+    task, cam = robot.config.task, robot.config.camera
+    radii = cfg.grid.radii
+    nq = robot.nq
+    rng = np.random.default_rng(cfg.seed)
+    lo, hi = robot.chain.lower, robot.chain.upper
+    Q = rng.uniform(lo, hi, size=(cfg.n_samples, nq))
+    Tt = fk_batch(robot.chain, robot.tool, Q)
+    ax = Tt[:, :3, :3] @ robot.tool_axis
+    tip = Tt[:, :3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -tip[:, 2] / ax[:, 2]
+    hit_m = (ax[:, 2] < 0) & (t >= 0.5 * task.eps_min) & (t <= 1.5 * task.eps_max)
+    P = tip[hit_m] + t[hit_m, None] * ax[hit_m]
+    Tc = fk_batch(robot.chain, robot.camera, Q)
+    zc = Tc[:, :3, 2]
+    pc = Tc[:, :3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tc = -pc[:, 2] / zc[:, 2]
+    hit_o = (zc[:, 2] < -0.1) & (pc[:, 2] > 0)
+    G = pc[hit_o] + tc[hit_o, None] * zc[hit_o]
+    ratio = _ratio_batch(np.ascontiguousarray(Tc[hit_o]), np.ascontiguousarray(G[:, :2]),
+                         float(radii[0]), cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
+                         float(cam.height))
+    keep_o = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
+    use_o = np.zeros(len(Q), dtype=bool)
+    use_o[np.nonzero(hit_o)[0][keep_o]] = True
+    n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
+    n_lead = max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
+    free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
+    lead = Q[np.nonzero(free)[0][:n_lead]]
+    return _Samples(P=P[free[hit_m]], Qm=Q[hit_m & free], G=G[keep_o][free[use_o]],
+                    Qo=Q[use_o & free], Tk=Tc[use_o & free], lead=lead,
+                    restarts=lead[:n_restarts].copy(), n_free=int(free.sum()))
+
+
+def _grid_axes(robot: RobotModel, cfg: BuildConfig, s: _Samples, symmetric: bool
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The cell centres x (nx,), y (ny,) [m] of both maps' grids: ``cfg.grid.extent``, or
+    the samples' reach plus ``cfg.grid_margin`` (symmetric about y = 0 for a
+    ``symmetric`` arm).
+
+    Raises:
+        ReachmapError: no sample reaches the ground.
+    """
+    grid = cfg.grid
+    res = grid.resolution
+    if grid.extent is None:
+        task, cam = robot.config.task, robot.config.camera
+        radii = grid.radii
+        # A disc whose image covers delta of the image subtends a solid angle of at least
+        # delta W H cos^3(theta_c) / (fx fy) (theta_c: angle to the image corner), and a
+        # disc of radius r at distance D subtends at most pi r^2 / D^2: so R_o lies within
+        # D_max of the camera positions. Clip each sample's footprint to that distance.
+        tan_c = math.hypot(cam.width / 2 / cam.fx, cam.height / 2 / cam.fy)
+        omega = task.delta * cam.width * cam.height / (cam.fx * cam.fy) / (1 + tan_c**2) ** 1.5
+        d_max = float(radii[-1]) * math.sqrt(math.pi / omega)
+        Tk = s.Tk
+        pts = [s.P[:, :2], s.G[:, :2]]
+        for u, v in ((0.0, 0.0), (cam.width, 0.0), (0.0, cam.height), (cam.width, cam.height)):
+            ray_c = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
+            ray = Tk[:, :3, :3] @ ray_c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d = -Tk[:, 2, 3] / ray[:, 2]
+            good = (ray[:, 2] < 0) & np.isfinite(d)
+            off = d[good, None] * ray[good, :2]
+            dist = np.linalg.norm(off, axis=1, keepdims=True)
+            off = off * np.minimum(1.0, d_max / np.maximum(dist, 1e-12))
+            pts.append(Tk[good, :2, 3] + off)
+        pts = np.concatenate(pts, 0)
+        if len(pts) == 0:
+            raise ReachmapError("no arm configuration reaches the ground: both maps are empty "
+                                "(check body_height, the tool and the camera frames)")
+        m = cfg.grid_margin
+        ext = (pts[:, 0].min() - m, pts[:, 0].max() + m, pts[:, 1].min() - m,
+               pts[:, 1].max() + m)
+        if symmetric:  # a symmetric arm: a grid symmetric about y = 0
+            e = max(-ext[2], ext[3])
+            ext = (ext[0], ext[1], -e, e)
+    else:
+        ext = grid.extent
+    return _grid_axis(ext[0], ext[1], res), _grid_axis(ext[2], ext[3], res)

@@ -1,0 +1,169 @@
+"""``reachmap build`` and ``reachmap demo``: build a robot's maps into HDF5, show them.
+
+Module level imports only argparse-light code; the builder, the map I/O and the planner are
+imported by the commands that use them, and the options' defaults are read from
+:class:`~reachmap.config.GridConfig` and :class:`~reachmap.builder.BuildConfig` when the
+``build`` options are added (when ``build`` is parsed or its help shown).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from reachmap.cli._args import (
+    DEFAULT_MAP_DIR,
+    ReachmapParser,
+    nonneg_int,
+    positive_float,
+    positive_int,
+    record_default,
+    status,
+    writable_target,
+)
+from reachmap.errors import InputError
+
+
+def build_map_file(robot: str, out: Path, resolution: float | None = None,
+                   collision: bool = True, seed: int | None = None,
+                   samples: int | None = None, r_min: float | None = None,
+                   r_max: float | None = None, r_step: float | None = None,
+                   progress: bool = True, quiet: bool = False, floods: int | None = None):
+    """Build and save a map (the work behind ``reachmap build``); returns the ReachMap.
+
+    Args:
+        robot: a built-in robot name or a ``PATH.toml``.
+        out: the ``.h5`` file written (its folder is checked for writing first).
+        resolution, r_min, r_max, r_step: grid cell size and TROI radii [m]; None: the
+            defaults of :class:`~reachmap.config.GridConfig`.
+        collision: reject witnesses in collision.
+        seed, samples, floods: None: the defaults of :class:`~reachmap.builder.BuildConfig`
+            (``seed``, ``n_samples``, ``floods``).
+        progress: show the build's progress bar.
+        quiet: do not print the final "wrote ..." line.
+    """
+    from reachmap.builder import BuildConfig, build_maps
+    from reachmap.config import GridConfig
+    from reachmap.io.hdf5 import save_map
+    from reachmap.model.registry import load_robot, read_robot
+
+    writable_target(out)
+    resolution, r_min, r_max, r_step = (
+        record_default(GridConfig, k) if v is None else v
+        for k, v in (("resolution", resolution), ("r_min", r_min), ("r_max", r_max),
+                     ("r_step", r_step)))
+    seed, samples, floods = (
+        record_default(BuildConfig, k) if v is None else v
+        for k, v in (("seed", seed), ("n_samples", samples), ("floods", floods)))
+    src = read_robot(robot)
+    model = load_robot(src)
+    cfg = BuildConfig(grid=GridConfig(resolution=resolution, r_min=r_min, r_max=r_max,
+                                      r_step=r_step), collision=collision, seed=seed,
+                      n_samples=samples, floods=floods)
+    ckpt = out.with_name(out.name + ".partial")
+    from reachmap.builder.progress import progress_bar
+
+    cb, close = progress_bar() if progress else (None, lambda: None)
+    try:
+        m = build_maps(model, src.urdf_text, src.toml_text, src.sha256, cfg, progress=cb,
+                       checkpoint_dir=ckpt)
+    finally:
+        close()
+    save_map(m, out)
+    shutil.rmtree(ckpt, ignore_errors=True)
+    if not quiet:
+        print(f"wrote {out} in {m.extra['seconds_total']:.1f} s")
+    return m
+
+
+def cmd_build(a: argparse.Namespace) -> int:
+    """``reachmap build``: build the maps, save them, print their summary."""
+    from reachmap.cli.maps import print_summary
+    from reachmap.model.registry import DEFAULT_ROBOT
+
+    robot = a.robot or DEFAULT_ROBOT
+    name = Path(robot).stem if robot.endswith(".toml") else robot
+    out = Path(a.out) if a.out is not None else DEFAULT_MAP_DIR / f"{name}.h5"
+    if a.out is not None and not a.out.strip():
+        raise InputError("--out: empty path")
+    m = build_map_file(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
+                       a.r_min, a.r_max, a.r_step, progress=not a.no_progress,
+                       floods=a.floods)
+    print_summary(m, out)
+    return 0
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    """The main job: build the default maps if missing, then report what they show, in
+    words first: the maps, the problem type, an example plan, what to try next."""
+    from reachmap.cli.maps import load_map_file, print_summary, problem_type_words
+    from reachmap.cli.plan import example_plan_text, next_steps_text
+    from reachmap.model.registry import DEFAULT_ROBOT
+
+    path = Path(a.map) if a.map else DEFAULT_MAP_DIR / f"{DEFAULT_ROBOT}.h5"
+    if not path.exists():  # a missing file only: an existing map is never rebuilt here
+        status(f"{path} not found: building the default {DEFAULT_ROBOT} maps (1 cm cells, "
+               "r = 0.20..0.30 m; about 3 min on 2 cores with numba's cache warm, about "
+               "6 min the first time, when numba compiles the kernels)", narrate=True)
+        build_map_file(DEFAULT_ROBOT, path, quiet=False)
+    t = time.perf_counter()
+    status(f"loading the map {path} ({path.stat().st_size / 1e6:.0f} MB) ...", narrate=True)
+    m = load_map_file(str(path))
+    status(f"... loaded in {time.perf_counter() - t:.1f} s", narrate=True)
+    print_summary(m, path)
+    print()
+    print(problem_type_words(m))
+    print()
+    print(example_plan_text(m, progress=lambda s: status(s, narrate=True)))
+    print()
+    print(next_steps_text(path, m))
+    return 0
+
+
+def _build_options(b: ReachmapParser) -> None:
+    """The ``build`` options; defaults from GridConfig and BuildConfig."""
+    from reachmap.builder import BuildConfig
+    from reachmap.config import GridConfig
+
+    def g(name: str) -> Any:
+        return record_default(GridConfig, name)
+
+    b.add_argument("--robot", help="spot_z1 (default), b1_z1 or PATH.toml")
+    b.add_argument("--resolution", type=positive_float, default=g("resolution"),
+                   help="cell size [m] (default %(default)s)")
+    b.add_argument("--out", help="output file (default maps/ROBOT.h5)")
+    b.add_argument("--no-collision", action="store_true",
+                   help="do not check witnesses for collisions (recorded in the map)")
+    b.add_argument("--seed", type=nonneg_int, default=record_default(BuildConfig, "seed"),
+                   help="random seed (default %(default)s)")
+    b.add_argument("--samples", type=positive_int,
+                   default=record_default(BuildConfig, "n_samples"),
+                   help="forward samples seeding the search (default %(default)s)")
+    b.add_argument("--r-min", type=positive_float, default=g("r_min"),
+                   help="smallest TROI radius [m] (default %(default)s)")
+    b.add_argument("--r-max", type=positive_float, default=g("r_max"),
+                   help="largest TROI radius [m] (default %(default)s)")
+    b.add_argument("--r-step", type=positive_float, default=g("r_step"),
+                   help="TROI radius step [m] (default %(default)s)")
+    b.add_argument("--floods", type=positive_int, default=record_default(BuildConfig, "floods"),
+                   help="independent builds (seeds SEED, SEED+1, ...) merged cell by cell: "
+                        "a more complete border for FLOODS times the build time "
+                        "(default %(default)s)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(func=cmd_build)
+
+
+def _demo_options(d: ReachmapParser) -> None:
+    d.add_argument("--map", help="map file (default maps/spot_z1.h5, built if missing)")
+    d.set_defaults(func=cmd_demo)
+
+
+def add_subparsers(sub: Any) -> None:
+    """Register ``build`` and ``demo`` (their options are added when they are used)."""
+    sub.add_parser("build", help="build the R_o and R_m maps of a robot into HDF5",
+                   options=_build_options)
+    sub.add_parser("demo", help="build the default maps if missing, then explain them and "
+                                "plan an example", options=_demo_options)

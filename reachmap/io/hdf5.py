@@ -1,0 +1,1140 @@
+"""Reading and writing inverse-reachability maps as HDF5 files (the public file contract).
+
+The layout is documented in ``docs/map-format.md``; this module is its reference
+implementation. In short::
+
+    /                      attrs: schema_version, robot, robot_sha256, config_json,
+                                  created_utc, reachmap_version, collision_checked,
+                                  frame, units, attrs_sha256
+    /robot/urdf, /robot/toml      full text (scalar variable-length UTF-8 strings)
+    /joint_names                  (nq,) fixed-length UTF-8 strings
+    /manipulation/{x,y,feasible,q,quality}
+    /observation/{x,y,r,feasible,q,quality}
+    /build                 attrs: stats_json (build statistics, ``ReachMap.extra``)
+
+Integrity: every array dataset is chunked with HDF5's fletcher32 filter (so a flipped byte
+in a chunk fails the read) and carries a ``sha256`` attribute over its values (see
+:func:`array_sha256`), which :func:`load_map` recomputes; the two texts are covered by
+``robot_sha256`` (see :func:`robot_sha256`) and the string attributes by
+``attrs_sha256`` (see :func:`attrs_sha256`). Files use the HDF5 1.10 object formats
+(``libver=("v110", "v110")``), whose metadata blocks carry their own checksums; the
+global heap (variable-length string storage), which has none, is checked structurally
+before HDF5 parses it (HDF5 can hang on a corrupted one).
+
+Safety: nothing is pickled, executed or evaluated. Files hold only numbers and strings,
+and attributes are parsed with :func:`json.loads` only.
+
+Writing is atomic: :func:`save_map` builds the file image in memory, writes it to a
+temporary file in the target directory, fsyncs it, renames it over the target and fsyncs
+the directory, so a reader sees either the old file or the complete new one, never a
+partial file.
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import math
+import mmap
+import os
+import re
+import stat
+import struct
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from reachmap.errors import MapFormatError, MapMismatchError, ReachmapError
+from reachmap.maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
+
+__all__ = [
+    "FRAME",
+    "UNITS",
+    "MapWriteError",
+    "ATTRS_COVERED",
+    "array_sha256",
+    "attrs_sha256",
+    "load_map",
+    "read_header",
+    "robot_sha256",
+    "save_map",
+]
+
+FRAME = (
+    "body ground frame B: x forward, y left, z up, origin at the URDF root projected on "
+    "the ground (z = 0); targets lie on the ground plane"
+)
+UNITS = (
+    "SI: lengths (x, y, r) in metres [m]; joint values q in radians [rad] for revolute "
+    "joints (metres for prismatic joints); quality is dimensionless [-]"
+)
+
+#: HDF5 object-format bounds: 1.10 formats (checksummed metadata, readable by HDF5 >= 1.10).
+_LIBVER = ("v110", "v110")
+#: Target chunk size of the array datasets [bytes].
+_CHUNK_BYTES = 1 << 20
+#: gzip level for the compressed datasets (feasible, q, quality).
+_GZIP_LEVEL = 4
+#: Relative tolerance of the uniform-spacing checks on x and y.
+_SPACING_RTOL = 1e-6
+_SHA_RE = re.compile(r"[0-9a-f]{64}")
+_REBUILD = "reachmap build --robot {robot} --out {path}"
+_ROOT_STR_ATTRS = ("robot", "robot_sha256", "config_json", "created_utc", "reachmap_version",
+                   "frame", "units")
+#: The root attributes covered by ``attrs_sha256`` (see :func:`attrs_sha256`).
+ATTRS_COVERED = ("schema_version", "collision_checked", *_ROOT_STR_ATTRS)
+
+
+class MapWriteError(ReachmapError):
+    """A map file could not be written (unwritable directory, disk full, ...).
+
+    The target file, if it existed, is left untouched and no temporary file remains.
+    """
+
+
+# --------------------------------------------------------------------------------------
+# Checksums
+# --------------------------------------------------------------------------------------
+
+
+def robot_sha256(urdf_text: str, toml_text: str) -> str:
+    """SHA-256 identifying a robot description: the URDF text plus the TOML parameters.
+
+    Defined as the lowercase hex SHA-256 of the UTF-8 bytes of
+    ``urdf_text + "\\0" + toml_text`` (the NUL separator makes the split unambiguous;
+    neither text may contain NUL).
+    """
+    return hashlib.sha256((urdf_text + "\0" + toml_text).encode("utf-8")).hexdigest()
+
+
+def attrs_sha256(attrs: dict[str, Any], stats_json: str) -> str:
+    """SHA-256 protecting the root attributes (the ``attrs_sha256`` root attribute).
+
+    Defined as the lowercase hex SHA-256 of the UTF-8 bytes of the canonical JSON
+    ``json.dumps(obj, sort_keys=True, ensure_ascii=False, separators=(",", ":"))`` of the
+    object holding every root attribute of :data:`ATTRS_COVERED` (``schema_version`` and
+    ``collision_checked`` as integers, the others as strings) plus the key
+    ``"/build:stats_json"`` with the ``stats_json`` attribute of ``/build``. The texts of
+    variable-length string attributes live outside HDF5's checksummed metadata; this
+    digest is what detects their corruption.
+    """
+    obj: dict[str, Any] = {}
+    for k in ATTRS_COVERED:
+        v = attrs[k]
+        obj[k] = v if isinstance(v, str) else int(v)
+    obj["/build:stats_json"] = stats_json
+    text = json.dumps(obj, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def array_sha256(a: np.ndarray) -> str:
+    """SHA-256 of an array's values as stored: C order, little-endian element bytes.
+
+    This is the ``sha256`` attribute of every array dataset. For the fixed-length string
+    dataset ``/joint_names`` the elements are the NUL-padded fixed-width UTF-8 bytes.
+    """
+    a = np.asarray(a)
+    if a.dtype.kind in "biuf":
+        a = a.astype(a.dtype.newbyteorder("<"), copy=False)
+    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------------------
+# The layout: one table used by the writer, the reader, read_header and the docs
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _DS:
+    name: str  # HDF5 path
+    kind: str  # "f8", "u1" or "str"
+    units: str
+    description: str
+    compress: bool = False
+
+
+_DATASETS: tuple[_DS, ...] = (
+    _DS("/joint_names", "str", "-",
+        "names of the arm joints, in the order of the last axis of every q dataset "
+        "(fixed-length UTF-8 strings)"),
+    _DS("/manipulation/x", "f8", "m",
+        "x coordinates of the cell centres in the body ground frame B (x forward); "
+        "uniformly spaced, increasing, same spacing as y"),
+    _DS("/manipulation/y", "f8", "m",
+        "y coordinates of the cell centres in the body ground frame B (y left); "
+        "uniformly spaced, increasing, same spacing as x"),
+    _DS("/manipulation/feasible", "u1", "-",
+        "R_m, shape (nx, ny): 1 when some arm configuration satisfies EPMC for a "
+        "manipulation point of interest at the cell centre (x[i], y[j], 0) in B, else 0",
+        compress=True),
+    _DS("/manipulation/q", "f8", "rad",
+        "witness arm configuration, shape (nx, ny, nq), joints in /joint_names order; "
+        "satisfies EPMC at the cell centre; finite exactly where feasible, NaN elsewhere",
+        compress=True),
+    _DS("/manipulation/quality", "f8", "-",
+        "quality score of the witness, shape (nx, ny); finite where feasible, NaN elsewhere",
+        compress=True),
+    _DS("/observation/x", "f8", "m",
+        "x coordinates of the cell centres (TROI centres) in the body ground frame B "
+        "(x forward); uniformly spaced, increasing, same spacing as y"),
+    _DS("/observation/y", "f8", "m",
+        "y coordinates of the cell centres (TROI centres) in the body ground frame B "
+        "(y left); uniformly spaced, increasing, same spacing as x"),
+    _DS("/observation/r", "f8", "m",
+        "TROI disc radii, one layer per radius, strictly increasing; a radius between two "
+        "layers must be looked up in the next larger layer"),
+    _DS("/observation/feasible", "u1", "-",
+        "R_o, shape (nr, nx, ny): 1 when some arm configuration satisfies NSV for a TROI "
+        "disc of radius r[k] centred at the cell centre (x[i], y[j], 0) in B, else 0",
+        compress=True),
+    _DS("/observation/q", "f8", "rad",
+        "witness arm configuration, shape (nr, nx, ny, nq), joints in /joint_names order; "
+        "satisfies NSV at the cell centre; finite exactly where feasible, NaN elsewhere",
+        compress=True),
+    _DS("/observation/quality", "f8", "-",
+        "quality score of the witness, shape (nr, nx, ny); finite where feasible, NaN "
+        "elsewhere",
+        compress=True),
+)
+_TEXTS = (
+    ("/robot/urdf", "the full URDF text the map was built from (UTF-8)"),
+    ("/robot/toml", "the full TOML robot parameters the map was built from (UTF-8)"),
+)
+_GROUPS = {
+    "/robot": "the robot description the map was built from; robot_sha256 = sha256 of "
+              "UTF-8(urdf + NUL + toml)",
+    "/manipulation": "manipulation map R_m on a grid of MPOI positions in the body ground "
+                     "frame B",
+    "/observation": "observation map R_o on a grid of TROI centres in the body ground frame "
+                    "B, one layer per TROI radius",
+    "/build": "build statistics (attribute stats_json, a JSON object)",
+}
+_ROOT_DESCRIPTION = (
+    "reachmap inverse-reachability maps (R_m, R_o) of one mobile manipulator; "
+    "format documented in docs/map-format.md"
+)
+
+
+class _Invalid(Exception):
+    """Internal: the map content breaks the schema (``where`` names the dataset)."""
+
+    def __init__(self, where: str, msg: str) -> None:
+        super().__init__(f"{where}: {msg}")
+
+
+# --------------------------------------------------------------------------------------
+# Content validation (shared by save_map and load_map)
+# --------------------------------------------------------------------------------------
+
+
+def _check_grid(name: str, v: np.ndarray) -> float:
+    if v.ndim != 1 or v.shape[0] < 2:
+        raise _Invalid(name, f"must be a 1-D array of at least 2 cell centres, got shape "
+                             f"{v.shape}")
+    if not np.isfinite(v).all():
+        raise _Invalid(name, "contains non-finite values")
+    d = np.diff(v)
+    if (d <= 0).any():
+        raise _Invalid(name, "cell centres are not strictly increasing")
+    h = (v[-1] - v[0]) / (v.shape[0] - 1)
+    if (np.abs(d - h) > _SPACING_RTOL * h).any():
+        raise _Invalid(name, "cell centres are not uniformly spaced")
+    return float(h)
+
+
+def _check_feasible(name: str, v: np.ndarray) -> None:
+    if ((v != 0) & (v != 1)).any():
+        raise _Invalid(name, "values other than 0 and 1")
+
+
+def _first(mask: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(i) for i in np.argwhere(mask)[0])
+
+
+def _check_witness(group: str, feas: np.ndarray, q: np.ndarray | None,
+                   quality: np.ndarray) -> None:
+    f = feas.astype(bool)
+    if q is not None:  # None: witnesses not read (load_map(witnesses=False))
+        fin = np.isfinite(q)
+        bad = f & ~fin.all(axis=-1)
+        if bad.any():
+            raise _Invalid(f"{group}/q", f"not finite at feasible cell {_first(bad)} "
+                                         f"({int(bad.sum())} cells)")
+        bad = ~f & ~np.isnan(q).all(axis=-1)
+        if bad.any():
+            raise _Invalid(f"{group}/q", f"not NaN at infeasible cell {_first(bad)} "
+                                         f"({int(bad.sum())} cells)")
+    bad = f & ~np.isfinite(quality)
+    if bad.any():
+        raise _Invalid(f"{group}/quality", f"not finite at feasible cell {_first(bad)}")
+    bad = ~f & ~np.isnan(quality)
+    if bad.any():
+        raise _Invalid(f"{group}/quality", f"not NaN at infeasible cell {_first(bad)}")
+
+
+def _check_shape(name: str, v: np.ndarray, shape: tuple[int, ...]) -> None:
+    if v.shape != shape:
+        raise _Invalid(name, f"has shape {v.shape}, expected {shape}")
+
+
+def _check_arrays(a: dict[str, np.ndarray], nq: int, witnesses: bool = True) -> None:
+    """Check shapes and values of the arrays of one map, keyed by dataset name (without
+    ``witnesses``, the q arrays hold only their stored shape with nq = 0 and are not
+    checked)."""
+    for g in ("/manipulation", "/observation"):
+        hx = _check_grid(f"{g}/x", a[f"{g}/x"])
+        hy = _check_grid(f"{g}/y", a[f"{g}/y"])
+        if abs(hx - hy) > _SPACING_RTOL * hx:
+            raise _Invalid(f"{g}/y", f"spacing {hy} m differs from the x spacing {hx} m "
+                                     "(cells must be square)")
+    r = a["/observation/r"]
+    if r.ndim != 1 or r.shape[0] < 1:
+        raise _Invalid("/observation/r", f"must be a non-empty 1-D array, got shape {r.shape}")
+    if not np.isfinite(r).all() or (r <= 0).any():
+        raise _Invalid("/observation/r", "radii must be finite and > 0")
+    if (np.diff(r) <= 0).any():
+        raise _Invalid("/observation/r", "radii are not strictly increasing")
+    nx, ny = a["/manipulation/x"].shape[0], a["/manipulation/y"].shape[0]
+    _check_shape("/manipulation/feasible", a["/manipulation/feasible"], (nx, ny))
+    _check_shape("/manipulation/q", a["/manipulation/q"], (nx, ny, nq if witnesses else 0))
+    _check_shape("/manipulation/quality", a["/manipulation/quality"], (nx, ny))
+    nx, ny = a["/observation/x"].shape[0], a["/observation/y"].shape[0]
+    nr = r.shape[0]
+    _check_shape("/observation/feasible", a["/observation/feasible"], (nr, nx, ny))
+    _check_shape("/observation/q", a["/observation/q"], (nr, nx, ny,
+                                                         nq if witnesses else 0))
+    _check_shape("/observation/quality", a["/observation/quality"], (nr, nx, ny))
+    for g in ("/manipulation", "/observation"):
+        _check_feasible(f"{g}/feasible", a[f"{g}/feasible"])
+        _check_witness(g, a[f"{g}/feasible"], a[f"{g}/q"] if witnesses else None,
+                       a[f"{g}/quality"])
+
+
+def _check_joint_names(names: tuple[str, ...]) -> None:
+    if len(names) == 0:
+        raise _Invalid("/joint_names", "no joint names")
+    for n in names:
+        if not isinstance(n, str) or not n or "\0" in n:
+            raise _Invalid("/joint_names", f"invalid joint name {n!r}")
+    if len(set(names)) != len(names):
+        raise _Invalid("/joint_names", "duplicate joint names")
+
+
+def _check_iso8601(s: str) -> None:
+    try:
+        datetime.fromisoformat(s[:-1] + "+00:00" if s.endswith("Z") else s)
+    except ValueError:
+        raise _Invalid("created_utc", f"not an ISO 8601 date-time: {s!r}") from None
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, (tuple, set, frozenset)):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+
+
+def _to_json(name: str, obj: Any) -> str:
+    try:
+        return json.dumps(obj, default=_json_default, allow_nan=False, sort_keys=True,
+                          ensure_ascii=False)
+    except (TypeError, ValueError) as e:
+        raise _Invalid(name, f"cannot be stored as JSON ({e})") from None
+
+
+def _reject_constant(c: str) -> Any:
+    raise ValueError(f"non-standard JSON constant {c}")
+
+
+def _from_json(name: str, s: str) -> dict[str, Any]:
+    try:
+        v = json.loads(s, parse_constant=_reject_constant)
+    except ValueError as e:
+        raise _Invalid(name, f"is not valid JSON ({e})") from None
+    if not isinstance(v, dict):
+        raise _Invalid(name, f"must be a JSON object, got {type(v).__name__}")
+    return v
+
+
+# --------------------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------------------
+
+
+def _package_version() -> str:
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("reachmap")
+    except PackageNotFoundError:
+        pass
+
+    return str(getattr(sys.modules.get("reachmap"), "__version__", "unknown"))
+
+
+def _real(name: str, v: Any) -> np.ndarray:
+    a = np.asarray(v)
+    if a.dtype.kind not in "biuf":
+        raise _Invalid(name, f"must be a real numeric array, got dtype {a.dtype}")
+    return np.ascontiguousarray(a, dtype="<f8")
+
+
+def _bits(name: str, v: Any) -> np.ndarray:
+    a = np.asarray(v)
+    if a.dtype.kind not in "biu":
+        raise _Invalid(name, f"must be a boolean array, got dtype {a.dtype}")
+    _check_feasible(name, a)
+    return np.ascontiguousarray(a, dtype=np.uint8)
+
+
+def _prepare(m: ReachMap) -> tuple[dict[str, Any], dict[str, np.ndarray], str]:
+    """Validate ``m`` and return (root attributes, arrays by dataset name, stats JSON)."""
+    if not isinstance(m, ReachMap):
+        raise _Invalid("map", f"expected a ReachMap, got {type(m).__name__}")
+    if m.schema_version != SCHEMA_VERSION:
+        raise _Invalid("schema_version", f"the map says {m.schema_version}, this writer "
+                       f"writes only version {SCHEMA_VERSION} (use dataclasses.replace(m, "
+                       f"schema_version={SCHEMA_VERSION}) after checking it)")
+    for k in ("robot", "robot_sha256", "urdf_text", "toml_text", "created_utc",
+              "reachmap_version"):
+        if not isinstance(getattr(m, k), str):
+            raise _Invalid(k, f"must be a str, got {type(getattr(m, k)).__name__}")
+    if not m.robot:
+        raise _Invalid("robot", "empty robot name")
+    for k in ("urdf_text", "toml_text"):
+        t = getattr(m, k)
+        if "\0" in t:
+            raise _Invalid(k, "contains a NUL character")
+        try:
+            t.encode("utf-8")
+        except UnicodeEncodeError:
+            raise _Invalid(k, "cannot be encoded as UTF-8") from None
+    digest = robot_sha256(m.urdf_text, m.toml_text)
+    if m.robot_sha256 != digest:
+        raise _Invalid("robot_sha256", f"{m.robot_sha256!r} is not the sha256 of urdf_text "
+                       f"+ NUL + toml_text ({digest}); compute it with "
+                       "reachmap.io.hdf5.robot_sha256")
+    if not isinstance(m.config, dict):
+        raise _Invalid("config", f"must be a dict, got {type(m.config).__name__}")
+    if not isinstance(m.extra, dict):
+        raise _Invalid("extra", f"must be a dict, got {type(m.extra).__name__}")
+    if not isinstance(m.collision_checked, (bool, np.bool_)):
+        raise _Invalid("collision_checked", "must be a bool")
+    names = tuple(m.joint_names)
+    _check_joint_names(names)
+    created = m.created_utc or datetime.now(timezone.utc).isoformat(timespec="seconds")
+    _check_iso8601(created)
+    mm, om = m.manipulation, m.observation
+    arrays = {
+        "/manipulation/x": _real("/manipulation/x", mm.x),
+        "/manipulation/y": _real("/manipulation/y", mm.y),
+        "/manipulation/feasible": _bits("/manipulation/feasible", mm.feasible),
+        "/manipulation/q": _real("/manipulation/q", mm.q),
+        "/manipulation/quality": _real("/manipulation/quality", mm.quality),
+        "/observation/x": _real("/observation/x", om.x),
+        "/observation/y": _real("/observation/y", om.y),
+        "/observation/r": _real("/observation/r", om.r),
+        "/observation/feasible": _bits("/observation/feasible", om.feasible),
+        "/observation/q": _real("/observation/q", om.q),
+        "/observation/quality": _real("/observation/quality", om.quality),
+    }
+    _check_arrays(arrays, len(names))
+    width = max(len(n.encode("utf-8")) for n in names)
+    arrays["/joint_names"] = np.array([n.encode("utf-8") for n in names],
+                                      dtype=h5py.string_dtype("utf-8", width))
+    attrs = {
+        "schema_version": np.int64(SCHEMA_VERSION),
+        "robot": m.robot,
+        "robot_sha256": digest,
+        "config_json": _to_json("config", m.config),
+        "created_utc": created,
+        "reachmap_version": m.reachmap_version or _package_version(),
+        "collision_checked": np.uint8(bool(m.collision_checked)),
+        "frame": FRAME,
+        "units": UNITS,
+        "description": _ROOT_DESCRIPTION,
+    }
+    stats = _to_json("extra", m.extra)
+    attrs["attrs_sha256"] = attrs_sha256(attrs, stats)
+    return attrs, arrays, stats
+
+
+def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    """Chunk shape of about ``_CHUNK_BYTES``: whole trailing axes, split the leading ones."""
+    chunk = list(shape)
+    for ax in range(len(shape)):
+        trailing = math.prod(chunk[ax + 1:]) * itemsize
+        if chunk[ax] * trailing <= _CHUNK_BYTES:
+            break
+        chunk[ax] = max(1, min(shape[ax], _CHUNK_BYTES // trailing))
+        if trailing <= _CHUNK_BYTES:
+            break
+    return tuple(chunk)
+
+
+def _encode(m: ReachMap, attrs: dict[str, Any], arrays: dict[str, np.ndarray],
+            stats: str) -> bytes:
+    """The complete HDF5 file image, built in memory (HDF5 core driver, nothing on disk).
+
+    Building in memory keeps every disk error (ENOSPC, EFBIG, EIO) in plain Python
+    writes, where it is a clean OSError, instead of inside HDF5, which does not recover
+    well from failed writes (a file it cannot flush can crash the interpreter at exit).
+    """
+    name = f"reachmap-image-{os.getpid()}-{id(m)}.h5"
+    with h5py.File(name, "w", driver="core", backing_store=False, libver=_LIBVER) as f:
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        for g, desc in _GROUPS.items():
+            f.require_group(g).attrs["description"] = desc
+        for (name, desc), text in zip(_TEXTS, (m.urdf_text, m.toml_text), strict=True):
+            # Compact layout: the heap reference (with the text length) lives in the
+            # checksummed object header; the text itself is covered by robot_sha256.
+            d = _compact_text(f, name, text)
+            d.attrs["units"] = "-"
+            d.attrs["description"] = desc
+        for spec in _DATASETS:
+            a = arrays[spec.name]
+            kw: dict[str, Any] = {}
+            if spec.compress:
+                kw.update(compression="gzip", compression_opts=_GZIP_LEVEL, shuffle=True)
+            d = f.create_dataset(spec.name, data=a, dtype=a.dtype,
+                                 chunks=_chunks(a.shape, a.dtype.itemsize),
+                                 fletcher32=True, **kw)
+            d.attrs["units"] = spec.units
+            d.attrs["description"] = spec.description
+            d.attrs["sha256"] = array_sha256(a)
+        f["/build"].attrs["stats_json"] = stats
+        f.flush()
+        return f.id.get_file_image()
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view[: 1 << 24])
+        view = view[n:]
+
+
+def _compact_text(f: h5py.File, name: str, text: str) -> h5py.Dataset:
+    """Create a scalar variable-length UTF-8 string dataset with compact layout."""
+    parent, _, leaf = name.rpartition("/")
+    tid = h5py.h5t.py_create(h5py.string_dtype("utf-8"), logical=True)
+    sid = h5py.h5s.create(h5py.h5s.SCALAR)
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_layout(h5py.h5d.COMPACT)
+    d = h5py.Dataset(h5py.h5d.create(f.require_group(parent or "/").id, leaf.encode("utf-8"),
+                                     tid, sid, dcpl=dcpl))
+    d[()] = text
+    return d
+
+
+def _fsync_dir(p: str) -> None:
+    fd = os.open(p, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _umask() -> int:
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0o022
+
+
+_H5_ERRNO = re.compile(r"errno = (\d+)")
+_H5_MSG = re.compile(r"error message = '([^']*)'")
+
+
+def _reason(e: BaseException) -> str:
+    """A short one-line reason for an exception (h5py messages are long)."""
+    if isinstance(e, OSError):
+        if e.errno and not isinstance(e, FileExistsError):
+            return e.strerror or os.strerror(e.errno)
+        s = str(e)
+        m = _H5_MSG.search(s)
+        if m:
+            return m.group(1)
+        m = _H5_ERRNO.search(s)
+        if m:
+            return os.strerror(int(m.group(1)))
+    else:
+        s = f"{type(e).__name__}: {e}" if not isinstance(e, _Invalid) else str(e)
+    s = " ".join(s.split())
+    return s if len(s) <= 200 else s[:197] + "..."
+
+
+def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = True) -> Path:
+    """Write ``m`` to ``path`` atomically and return the path.
+
+    The map is validated first (the same checks as :func:`load_map`) and encoded in
+    memory, then written to a temporary file in the target directory, fsynced, renamed
+    onto ``path`` (``os.replace``) and the directory fsynced. On any failure, including
+    disk full and ``KeyboardInterrupt``, the temporary file is removed and an existing
+    file at ``path`` is left untouched.
+
+    ``created_utc`` and ``reachmap_version`` are filled in when empty. ``robot_sha256``
+    must equal :func:`robot_sha256` of the two texts.
+
+    Raises:
+        MapFormatError: ``m`` does not follow the schema (the message names the field).
+        MapWriteError: the file cannot be written (the message names the file), or it
+            exists and ``overwrite`` is false.
+    """
+    target = Path(os.fspath(path))
+    try:
+        attrs, arrays, stats = _prepare(m)
+    except _Invalid as e:
+        raise MapFormatError(f"{target}: cannot save map: {e}") from None
+    if target.is_symlink():
+        dest = Path(os.path.realpath(target))
+    else:
+        dest = target
+    if dest.is_dir():
+        raise MapWriteError(f"{target}: cannot write map: is a directory")
+    if not overwrite and (dest.exists() or dest.is_symlink()):
+        raise MapWriteError(f"{target}: cannot write map: file exists (overwrite=False)")
+    parent = dest.parent
+    try:
+        old_mode = stat.S_IMODE(os.stat(dest).st_mode)
+    except OSError:
+        old_mode = 0o666 & ~_umask()
+    try:
+        image = _encode(m, attrs, arrays, stats)
+    except ReachmapError:
+        raise
+    except Exception as e:  # h5py may raise anything
+        raise MapWriteError(f"{target}: cannot write map: {_reason(e)}") from None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{dest.name}.", suffix=".tmp")
+    except OSError as e:
+        raise MapWriteError(f"{target}: cannot write map in directory {str(parent)!r}: "
+                            f"{_reason(e)}") from None
+    done = False
+    try:
+        try:
+            _write_all(fd, image)
+            os.fchmod(fd, old_mode)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        if overwrite:
+            os.replace(tmp, dest)
+        else:
+            _link_no_clobber(tmp, dest)
+        done = True
+    except BaseException as e:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        except OSError:  # pragma: no cover - nothing more we can do
+            pass
+        if isinstance(e, ReachmapError):
+            raise
+        if isinstance(e, Exception):
+            raise MapWriteError(f"{target}: cannot write map: {_reason(e)}") from None
+        raise
+    finally:
+        if done:
+            try:
+                _fsync_dir(str(parent))
+            except OSError:  # some file systems cannot fsync a directory
+                pass
+    return target
+
+
+def _link_no_clobber(tmp: str, dest: Path) -> None:
+    """Move ``tmp`` to ``dest`` unless ``dest`` exists (atomically where hard links work)."""
+    try:
+        os.link(tmp, dest)
+    except FileExistsError:
+        raise MapWriteError(f"{dest}: cannot write map: file exists (overwrite=False)") from None
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.ENOSYS,
+                           errno.EMLINK):
+            raise
+        if dest.exists():
+            raise MapWriteError(
+                f"{dest}: cannot write map: file exists (overwrite=False)") from None
+        os.replace(tmp, dest)
+        return
+    os.unlink(tmp)
+
+
+# --------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------
+
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+@contextmanager
+def _open(p: Path) -> Iterator[h5py.File]:
+    """Open ``p`` read-only, turning every failure into a one-line MapFormatError."""
+    if not p.exists():
+        raise MapFormatError(f"{p}: no such map file")
+    if p.is_dir():
+        raise MapFormatError(f"{p}: is a directory, not a map file")
+    try:
+        f = h5py.File(p, "r")
+    except Exception as e:  # h5py raises OSError, sometimes others
+        raise MapFormatError(f"{p}: {_open_failure(p, e)}") from None
+    try:
+        _check_global_heaps(p)
+    except BaseException:
+        f.close()
+        raise
+    try:
+        yield f
+    finally:
+        try:
+            f.close()
+        except Exception:  # nothing to report at close
+            pass
+
+
+_GCOL = b"GCOL\x01\x00\x00\x00"
+
+
+def _check_global_heaps(p: Path) -> None:
+    """Check the structure of the file's global heap collections before HDF5 parses them.
+
+    Variable-length strings live in global heap collections, the one HDF5 metadata block
+    without a checksum, and HDF5 can loop forever on a corrupted one (an object of
+    index 0 and size 0). Each collection (signature ``GCOL``, version 1) must be tiled
+    exactly by its objects, ending with the free-space object; otherwise the file is
+    reported as corrupted. Only files whose superblock uses 8-byte lengths are checked
+    (what h5py writes).
+    """
+    try:
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size < 16:
+                return
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                _walk_global_heaps(p, buf, size)
+    except (OSError, ValueError) as e:
+        raise MapFormatError(f"{p}: cannot read the file: {_reason(e)}") from None
+
+
+def _walk_global_heaps(p: Path, buf: mmap.mmap, size: int) -> None:
+    if buf[:8] != _SIGNATURE:
+        return
+    version = buf[8]
+    length_size = buf[14] if version in (0, 1) else buf[10]
+    if length_size != 8:
+        return
+    start = buf.find(_GCOL)
+    while start >= 0:
+        coll = struct.unpack_from("<Q", buf, start + 8)[0]
+        end = start + coll
+        if 4096 <= coll and end <= size and coll % 8 == 0:  # else not a heap (HDF5 errors)
+            pos = start + 16
+            seen: set[int] = set()
+            while pos < end:
+                if pos + 16 > end:
+                    break  # tail too small for an object header: free space
+                idx, _refs, _res, n = struct.unpack_from("<HHIQ", buf, pos)
+                if idx == 0:
+                    if n != end - pos:
+                        raise MapFormatError(f"{p}: corrupted HDF5 global heap (string "
+                                             f"storage) at byte {pos}")
+                    break
+                need = 16 + (n + 7) // 8 * 8
+                if idx in seen or pos + need > end:
+                    raise MapFormatError(f"{p}: corrupted HDF5 global heap (string storage) "
+                                         f"at byte {pos}")
+                seen.add(idx)
+                pos += need
+        start = buf.find(_GCOL, start + 8)
+
+
+def _open_failure(p: Path, e: BaseException) -> str:
+    try:
+        size = p.stat().st_size
+        with open(p, "rb") as fh:
+            head = fh.read(len(_SIGNATURE))
+    except OSError as oe:
+        return f"cannot read the file: {_reason(oe)}"
+    if size == 0:
+        return "empty file, not an HDF5 map"
+    if head != _SIGNATURE:
+        return "not an HDF5 file"
+    return f"truncated or corrupted HDF5 file ({_reason(e)})"
+
+
+def _attr(f: h5py.File, name: str, kind: str, required: bool = True) -> Any:
+    if name not in f.attrs:
+        if required:
+            raise _Invalid(name, "missing root attribute")
+        return None
+    v = f.attrs[name]
+    if kind == "str":
+        if isinstance(v, bytes):
+            v = v.decode("utf-8")
+        if not isinstance(v, str):
+            raise _Invalid(name, f"root attribute must be a string, got {type(v).__name__}")
+        _check_utf8(name, v)
+        return v
+    if kind == "int":
+        if np.ndim(v) != 0 or isinstance(v, (bool, np.bool_)) or not isinstance(
+                v, (int, np.integer)):
+            raise _Invalid(name, f"root attribute must be an integer, got {v!r}")
+        return int(v)
+    if kind == "bool":
+        if np.ndim(v) != 0 or not isinstance(v, (bool, np.bool_, int, np.integer)) or int(
+                v) not in (0, 1):
+            raise _Invalid(name, f"root attribute must be 0 or 1, got {v!r}")
+        return bool(v)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _get(f: h5py.File, name: str, what: str) -> Any:
+    try:
+        exists = name in f
+    except Exception:
+        exists = False
+    if not exists:
+        raise _Invalid(name, f"missing {what}")
+    try:
+        return f[name]
+    except Exception as e:
+        raise _Invalid(name, f"cannot open {what} (file corrupted?): {_reason(e)}") from None
+
+
+def _check_utf8(name: str, v: str) -> None:
+    """h5py decodes invalid UTF-8 with surrogate escapes; treat that as corruption."""
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError:
+        raise _Invalid(name, "text is not valid UTF-8 (file corrupted)") from None
+
+
+def _dataset(f: h5py.File, name: str) -> h5py.Dataset:
+    obj = _get(f, name, "dataset")
+    if not isinstance(obj, h5py.Dataset):
+        raise _Invalid(name, "is not a dataset")
+    return obj
+
+
+def _group(f: h5py.File, name: str) -> h5py.Group:
+    obj = _get(f, name, "group")
+    if not isinstance(obj, h5py.Group):
+        raise _Invalid(name, "is not a group")
+    return obj
+
+
+def _read_array(f: h5py.File, spec: _DS) -> np.ndarray:
+    d = _dataset(f, spec.name)
+    dt = d.dtype
+    if spec.kind == "f8":
+        ok = dt.kind == "f" and dt.itemsize == 8
+        want = "float64"
+    elif spec.kind == "u1":
+        ok = dt.kind == "u" and dt.itemsize == 1 and h5py.check_enum_dtype(dt) is None
+        want = "uint8"
+    else:
+        info = h5py.check_string_dtype(dt)
+        ok = info is not None and info.length is not None
+        want = "fixed-length UTF-8 string"
+    if not ok:
+        raise _Invalid(spec.name, f"has dtype {dt}, expected {want}")
+    if d.ndim == 0:
+        raise _Invalid(spec.name, "is a scalar, expected an array")
+    try:
+        a = d[()]
+    except Exception as e:  # h5py raises OSError on filter/checksum failure
+        raise _Invalid(spec.name, f"cannot read data, checksum or decompression failed "
+                                  f"({_reason(e)})") from None
+    digest = d.attrs.get("sha256")
+    if isinstance(digest, bytes):
+        digest = digest.decode("ascii", "replace")
+    if not isinstance(digest, str):
+        raise _Invalid(spec.name, "missing 'sha256' attribute")
+    if array_sha256(a) != digest:
+        raise _Invalid(spec.name, "data does not match its sha256 checksum (file corrupted)")
+    if spec.kind == "f8":
+        return np.ascontiguousarray(a, dtype=np.float64)
+    if spec.kind == "u1":
+        return np.ascontiguousarray(a, dtype=np.uint8)
+    return a
+
+
+def _read_text(f: h5py.File, name: str) -> str:
+    d = _dataset(f, name)
+    info = h5py.check_string_dtype(d.dtype)
+    if info is None or d.shape != ():
+        raise _Invalid(name, f"must be a scalar string, got dtype {d.dtype} shape {d.shape}")
+    try:
+        v = d[()]
+    except Exception as e:
+        raise _Invalid(name, f"cannot read text ({_reason(e)})") from None
+    if isinstance(v, bytes):
+        try:
+            v = v.decode("utf-8")
+        except UnicodeDecodeError:
+            raise _Invalid(name, "text is not valid UTF-8 (file corrupted)") from None
+    if not isinstance(v, str):
+        raise _Invalid(name, f"must be a string, got {type(v).__name__}")
+    return v
+
+
+def _rebuild_hint(robot: str | None, p: Path) -> str:
+    return _REBUILD.format(robot=robot or "NAME", path=p)
+
+
+def _witness_placeholder(f: h5py.File, spec: _DS, nq: int) -> np.ndarray:
+    """An empty stand-in (..., 0) for a witness array that is not read: its stored shape
+    less the joint axis, which must be nq long."""
+    shape = tuple(f[spec.name].shape)
+    if len(shape) < 1 or shape[-1] != nq:
+        raise _Invalid(spec.name, f"has shape {shape}, expected a last axis of {nq} joints")
+    return np.full(shape[:-1] + (0,), np.nan)
+
+
+def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
+          witnesses: bool = True) -> ReachMap:
+    version = _attr(f, "schema_version", "int", required=False)
+    if version is None:
+        raise _Invalid("schema_version", "missing root attribute (not a reachmap map file?)")
+    robot = _attr(f, "robot", "str", required=False)
+    if version != SCHEMA_VERSION and not force:
+        raise MapMismatchError(
+            f"{p}: map was written with map schema version {version}, but this reachmap "
+            f"reads schema version {SCHEMA_VERSION}; rebuild it with "
+            f"`{_rebuild_hint(robot, p)}` (or pass force=True to try anyway)")
+    s = {k: _attr(f, k, "str") for k in _ROOT_STR_ATTRS}
+    robot = s["robot"]
+    collision = _attr(f, "collision_checked", "bool")
+    b = _group(f, "/build")
+    if "stats_json" not in b.attrs:
+        raise _Invalid("/build", "missing attribute stats_json")
+    stats = b.attrs["stats_json"]
+    if not isinstance(stats, str):
+        raise _Invalid("/build", "attribute stats_json must be a string")
+    _check_utf8("/build stats_json", stats)
+    digest = _attr(f, "attrs_sha256", "str")
+    covered = {**s, "schema_version": version, "collision_checked": collision}
+    if attrs_sha256(covered, stats) != digest:
+        raise _Invalid("attrs_sha256", "root attributes do not match their checksum "
+                                       "(file corrupted or edited)")
+    sha = s["robot_sha256"]
+    if not _SHA_RE.fullmatch(sha):
+        raise _Invalid("robot_sha256", f"not a lowercase hex SHA-256: {sha!r}")
+    if expected_sha256 is not None and sha != expected_sha256.strip().lower() and not force:
+        raise MapMismatchError(
+            f"{p}: map was built for another robot description (robot_sha256 {sha[:12]}..., "
+            f"expected {expected_sha256[:12]}...); rebuild it with "
+            f"`{_rebuild_hint(robot, p)}` (or pass force=True to use it anyway)")
+    if not robot:
+        raise _Invalid("robot", "empty robot name")
+    _check_iso8601(s["created_utc"])
+    config = _from_json("config_json", s["config_json"])
+
+    urdf = _read_text(f, "/robot/urdf")
+    toml = _read_text(f, "/robot/toml")
+    if robot_sha256(urdf, toml) != sha:
+        raise _Invalid("/robot", "robot_sha256 does not match the stored URDF and TOML "
+                                 "texts (file corrupted or edited)")
+
+    skip = () if witnesses else ("/manipulation/q", "/observation/q")
+    a = {spec.name: _read_array(f, spec) for spec in _DATASETS if spec.name not in skip}
+    raw = a.pop("/joint_names")
+    if raw.ndim != 1:
+        raise _Invalid("/joint_names", f"must be 1-D, got shape {raw.shape}")
+    try:
+        names = tuple(n.decode("utf-8") for n in raw.tolist())
+    except UnicodeDecodeError:
+        raise _Invalid("/joint_names", "not valid UTF-8") from None
+    _check_joint_names(names)
+    for spec in _DATASETS:
+        if spec.name in skip:
+            a[spec.name] = _witness_placeholder(f, spec, len(names))
+    _check_arrays(a, len(names), witnesses)
+
+    extra = _from_json("/build stats_json", stats)
+
+    return ReachMap(
+        robot=robot,
+        robot_sha256=sha,
+        urdf_text=urdf,
+        toml_text=toml,
+        config=config,
+        joint_names=names,
+        manipulation=ManipulationMap(
+            x=a["/manipulation/x"],
+            y=a["/manipulation/y"],
+            feasible=a["/manipulation/feasible"].astype(bool),
+            q=a["/manipulation/q"],
+            quality=a["/manipulation/quality"],
+        ),
+        observation=ObservationMap(
+            x=a["/observation/x"],
+            y=a["/observation/y"],
+            r=a["/observation/r"],
+            feasible=a["/observation/feasible"].astype(bool),
+            q=a["/observation/q"],
+            quality=a["/observation/quality"],
+        ),
+        collision_checked=collision,
+        created_utc=s["created_utc"],
+        reachmap_version=s["reachmap_version"],
+        schema_version=version,
+        extra=extra,
+    )
+
+
+def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None,
+             force: bool = False, witnesses: bool = True) -> ReachMap:
+    """Read and fully validate a map file.
+
+    All data is read eagerly, so checksum failures surface here. Checked: the file is
+    HDF5; ``schema_version`` equals :data:`~reachmap.maps.SCHEMA_VERSION`; the stored
+    ``robot_sha256`` matches the stored URDF + TOML texts and, when given,
+    ``expected_sha256``; every dataset is present with the right dtype, consistent shape
+    and matching ``sha256``; x/y uniformly spaced, increasing and square; r increasing;
+    feasible only 0/1; q (and quality) finite exactly where feasible, NaN elsewhere.
+
+    Args:
+        path: the map file.
+        expected_sha256: the :func:`robot_sha256` of the robot description in use; the
+            map must have been built from it.
+        force: load even if the schema version or the robot description differs (the
+            file must still be readable with the current layout).
+        witnesses: read the witness configurations ``q`` (most of the file). False: the
+            maps' ``q`` arrays are empty stand-ins of shape (..., 0), neither read nor
+            checked (their shapes are); for what needs only feasibility and quality
+            (``reachmap info``, ``prob``, ``classify``), several times faster.
+
+    Raises:
+        MapFormatError: unreadable, truncated, corrupted or malformed file (the message
+            names the file and the dataset or attribute at fault).
+        MapMismatchError: other schema version or other robot description (with the
+            ``reachmap build`` command that rebuilds the map).
+    """
+    p = Path(os.fspath(path))
+    with _open(p) as f:
+        try:
+            return _load(f, p, expected_sha256, force, witnesses)
+        except _Invalid as e:
+            raise MapFormatError(f"{p}: {e}") from None
+        except ReachmapError:
+            raise
+        except Exception as e:  # any h5py/numpy failure is a format error
+            raise MapFormatError(f"{p}: cannot read map ({_reason(e)})") from None
+
+
+def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Cheap summary of a map file for ``reachmap info``: attributes and shapes only.
+
+    Does not read the large arrays and does not validate the schema (so it also works on
+    files of another schema version); items missing from the file are ``None``.
+
+    Returns a dict with keys ``path``, ``file_size`` [bytes], ``schema_version``,
+    ``schema_supported`` (bool), ``robot``, ``robot_sha256``, ``created_utc``,
+    ``reachmap_version``, ``collision_checked``, ``frame``, ``units``, ``config`` (dict),
+    ``attrs_intact`` (whether the root attributes match ``attrs_sha256``; ``None`` when
+    that cannot be checked),
+    ``build`` (dict), ``joint_names`` (list), ``manipulation`` and ``observation`` (dicts
+    with ``nx``, ``ny``, ``x_range``, ``y_range`` [m], ``resolution`` [m], and ``r`` [m]
+    for the observation map) and ``datasets`` (HDF5 path -> dict of ``shape``, ``dtype``,
+    ``chunks``, ``compression``, ``fletcher32``, ``units``, ``description``).
+
+    Raises:
+        MapFormatError: the file cannot be read as HDF5 or an attribute cannot be parsed.
+    """
+    p = Path(os.fspath(path))
+    with _open(p) as f:
+        try:
+            return _header(f, p)
+        except _Invalid as e:
+            raise MapFormatError(f"{p}: {e}") from None
+        except Exception as e:
+            raise MapFormatError(f"{p}: cannot read map header ({_reason(e)})") from None
+
+
+def _header(f: h5py.File, p: Path) -> dict[str, Any]:
+    h: dict[str, Any] = {"path": str(p), "file_size": p.stat().st_size}
+    h["schema_version"] = _attr(f, "schema_version", "int", required=False)
+    h["schema_supported"] = h["schema_version"] == SCHEMA_VERSION
+    for k in ("robot", "robot_sha256", "created_utc", "reachmap_version", "frame", "units"):
+        h[k] = _attr(f, k, "str", required=False)
+    h["collision_checked"] = _attr(f, "collision_checked", "bool", required=False)
+    cj = _attr(f, "config_json", "str", required=False)
+    h["config"] = None if cj is None else _from_json("config_json", cj)
+    h["build"] = None
+    stats = None
+    b = f.get("/build")
+    if isinstance(b, h5py.Group) and "stats_json" in b.attrs:
+        stats = _str_or_none(b.attrs["stats_json"])
+        h["build"] = None if stats is None else _from_json("/build stats_json", stats)
+    digest = _attr(f, "attrs_sha256", "str", required=False)
+    covered = {k: h.get(k) for k in ATTRS_COVERED}
+    covered["config_json"] = cj
+    h["attrs_intact"] = (None if digest is None or stats is None
+                         or any(v is None for v in covered.values())
+                         else attrs_sha256(covered, stats) == digest)
+    jn = f.get("/joint_names")
+    h["joint_names"] = (None if not isinstance(jn, h5py.Dataset)
+                        else [str(s) for s in jn.asstr()[()].tolist()])
+    datasets: dict[str, Any] = {}
+
+    def visit(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset):
+            datasets["/" + name] = {
+                "shape": tuple(obj.shape),
+                "dtype": str(obj.dtype),
+                "chunks": obj.chunks,
+                "compression": obj.compression,
+                "fletcher32": bool(obj.fletcher32),
+                "units": _str_or_none(obj.attrs.get("units")),
+                "description": _str_or_none(obj.attrs.get("description")),
+            }
+
+    f.visititems(visit)
+    h["datasets"] = datasets
+    for g in ("manipulation", "observation"):
+        info: dict[str, Any] = {}
+        for ax in ("x", "y"):
+            d = f.get(f"/{g}/{ax}")
+            if isinstance(d, h5py.Dataset) and d.ndim == 1 and d.shape[0] >= 1:
+                v = np.asarray(d[()], dtype=np.float64)
+                info[f"n{ax}"] = int(v.shape[0])
+                info[f"{ax}_range"] = (float(v[0]), float(v[-1]))
+                if ax == "x":
+                    info["resolution"] = float(v[1] - v[0]) if len(v) > 1 else None
+            else:
+                info[f"n{ax}"] = None
+                info[f"{ax}_range"] = None
+                if ax == "x":
+                    info["resolution"] = None
+        if g == "observation":
+            d = f.get("/observation/r")
+            info["r"] = (np.asarray(d[()], dtype=np.float64).tolist()
+                         if isinstance(d, h5py.Dataset) and d.ndim == 1 else None)
+        h[g] = info
+    return h
+
+
+def _str_or_none(v: Any) -> str | None:
+    if isinstance(v, bytes):
+        return v.decode("utf-8", "replace")
+    return v if isinstance(v, str) else None

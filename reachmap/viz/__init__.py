@@ -1,0 +1,1 @@
+"""Figures (matplotlib, no pyplot state): regions, problem types I-IV, plans and the study."""

@@ -1,0 +1,75 @@
+"""The package tree is the architecture: every subpackage is installed, re-exports its
+public names with ``__all__``, and dependencies point one way (the CLI on top)."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import sys
+from pathlib import Path
+
+import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+REPO = Path(__file__).resolve().parents[1]
+PKG = REPO / "reachmap"
+SUBPACKAGES = sorted(p.parent.relative_to(REPO).as_posix().replace("/", ".")
+                     for p in PKG.rglob("__init__.py") if "__pycache__" not in p.parts)
+
+
+def test_pyproject_installs_every_subpackage():
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"])
+    assert set(SUBPACKAGES) <= listed, sorted(set(SUBPACKAGES) - listed)
+    assert listed - set(SUBPACKAGES) == {"reachmap.robot_data"}
+
+
+@pytest.mark.parametrize("name", [s for s in SUBPACKAGES if s != "reachmap"])
+def test_subpackage_exports_what_all_names(name):
+    mod = importlib.import_module(name)
+    names = getattr(mod, "__all__", None)
+    if name == "reachmap.viz":  # figures: imported from reachmap.viz.plots (matplotlib)
+        assert names is None
+        return
+    assert names, f"{name} has no __all__"
+    for n in names:
+        assert hasattr(mod, n), f"{name}.__all__ names {n}, which it does not define"
+        assert not n.startswith("_") or n == "__version__", (name, n)
+
+
+def _imports(path: Path) -> set[str]:
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return out
+
+
+# who may import whom: a layer imports only layers listed for it (and itself)
+LAYERS = {
+    "model": {"config", "errors", "io", "runtime", "maps"},
+    "constraints": {"config", "errors", "runtime"},
+    "ik": {"model", "constraints", "config", "errors", "runtime"},
+    "builder": {"model", "constraints", "ik", "config", "errors", "maps", "runtime", "io"},
+    "io": {"maps", "errors", "config"},
+    "analysis": {"model", "constraints", "ik", "io", "maps", "config", "errors", "runtime"},
+    "planning": {"maps", "errors", "config", "runtime", "analysis", "io", "model", "ik"},
+}
+
+
+@pytest.mark.parametrize("layer", sorted(LAYERS))
+def test_dependencies_point_one_way(layer):
+    allowed = LAYERS[layer] | {layer}
+    for path in (PKG / layer).rglob("*.py"):
+        for mod in _imports(path):
+            parts = mod.split(".")
+            if parts[0] != "reachmap" or len(parts) < 2 or mod == "reachmap":
+                continue
+            assert parts[1] in allowed | {"_jitcache", "_threads"}, (
+                f"{path.relative_to(REPO)} imports {mod}")
