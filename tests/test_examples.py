@@ -133,7 +133,10 @@ def test_notebook_map_reads_the_environment_variable(tmp_path, monkeypatch, caps
     monkeypatch.setenv(MAP_ENV, str(p))
     m = notebook_map()
     assert m.robot == "spot_z1"
-    assert f"map {p}: spot_z1, 5 cm cells" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert out.startswith("map ") and ": spot_z1, 5 cm cells" in out, out
+    shown = out[len("map "):out.index(": spot_z1")]  # relative to the cwd when near it
+    assert Path(shown).resolve() == Path(p).resolve(), (shown, p)
     monkeypatch.setenv(MAP_ENV, str(tmp_path / "missing.h5"))
     with pytest.raises(ReachmapError, match="no map there"):
         notebook_map(build=False)
