@@ -13,6 +13,9 @@ signatures it compiled (more than one is a wasted compile).
     python benchmarks/bench_compile.py [--runs 3] [--profile] [--robot spot_z1]
         [--resolution 0.05] [--r-min 0.20] [--r-max 0.30] [--r-step 0.05]
 
+It also prints the SHA-256 of the built maps' feasible and q arrays (one value when
+every run built the same maps), so that a compile-time change can show it keeps the map.
+
 The default build is the one of issue 21 (spot_z1, 5 cm, radii 0.20 to 0.30 m in 5 cm steps,
 the default ``BuildConfig`` otherwise). On a shared machine the wall times are noisy: read
 the CPU times too, and the load printed with them.
@@ -61,11 +64,20 @@ def _child(a: argparse.Namespace) -> None:
     cfg = BuildConfig(grid=GridConfig(resolution=a.resolution, r_min=a.r_min, r_max=a.r_max,
                                       r_step=a.r_step))
     t1 = time.perf_counter()
-    build_maps(robot, src.urdf_text, src.toml_text, src.sha256, cfg)
+    m = build_maps(robot, src.urdf_text, src.toml_text, src.sha256, cfg)
     t_build = time.perf_counter() - t1
     event.unregister("numba:compile", rec)
+    import hashlib
+
+    import numpy as np
+
+    digest = hashlib.sha256()
+    for a in (m.manipulation.feasible, m.manipulation.q, m.observation.feasible,
+              m.observation.q):
+        digest.update(np.ascontiguousarray(a).tobytes())
     print(json.dumps({"import": t_import, "build": t_build,
-                      "total": time.perf_counter() - t0, "kernels": _exclusive(events)}))
+                      "total": time.perf_counter() - t0, "kernels": _exclusive(events),
+                      "digest": digest.hexdigest()}))
 
 
 def _name(ev: Any) -> tuple[str, str]:
@@ -136,6 +148,7 @@ def main() -> None:
         return
     rows = []
     profile: dict[str, dict] = {}
+    digests: set[str] = set()
     print(f"build: {a.robot}, resolution {a.resolution} m, radii {a.r_min}..{a.r_max} step "
           f"{a.r_step} m, default BuildConfig otherwise; {a.runs} runs; load {_load()}")
     for k in range(a.runs):
@@ -143,6 +156,8 @@ def main() -> None:
             cold, cw, cc = _run_child(a, Path(d))
             warm, ww, wc = _run_child(a, Path(d))
         rows.append((cw, cc, ww, wc))
+        digests.add(cold["digest"])
+        digests.add(warm["digest"])
         if k == 0:
             profile = cold["kernels"]
         print(f"run {k + 1}: cold {cw:6.1f} s wall {cc:6.1f} s CPU | warm {ww:6.1f} s wall "
@@ -153,6 +168,8 @@ def main() -> None:
           f"({med[3]:.1f} s CPU), compile = cold - warm "
           f"{statistics.median(r[0] - r[2] for r in rows):.1f} s wall "
           f"({statistics.median(r[1] - r[3] for r in rows):.1f} s CPU)")
+    print(f"maps (SHA-256 of feasible and q of both maps): {', '.join(sorted(digests))}"
+          + ("" if len(digests) == 1 else "  -- DIFFER between runs"))
     if a.profile:
         tot = sum(v["seconds"] for v in profile.values())
         print(f"\nkernels compiled in the first cold run: {len(profile)}, "

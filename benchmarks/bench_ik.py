@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from reachmap.ik._solvers import solve_pose_batch
+from reachmap.ik import solve_pose_batch
 from reachmap.model.kinematics import fk_batch
 from reachmap.model.registry import load_robot
 

@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                        check=True, cwd=REPO)
 
     from reachmap.analysis import validate as V
+    from reachmap.cli.validate import _fmt_worst
     from reachmap.io.hdf5 import load_map
 
     t0 = time.perf_counter()
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         for s in (wr.manipulation, wr.observation):
             print(f"witnesses {s.name}: {s.passed}/{s.checked} pass"
                   + (f", FAILED {s.failed} {s.failed_by_check}" if s.failed else "")
-                  + f"; worst margins {V._fmt_worst(s)}", flush=True)
+                  + f"; worst margins {_fmt_worst(s)}", flush=True)
         print(f"dense occlusion (512 boundary samples, not a failure): "
               f"{wr.observation.occluded_dense}/{wr.observation.passed} R_o views hidden")
         print(f"provenance problems: {wr.provenance or 'none'}; re-check "

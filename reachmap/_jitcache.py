@@ -2,7 +2,7 @@
 
 numba invalidates a cached kernel when its own source file changes, not when a kernel it
 calls (and compiles into itself) changes in another file: after an edit of
-``constraints/occlusion.py`` alone, the cached view solver of ``ik/_solvers.py`` would go on
+``constraints/occlusion.py`` alone, the cached view solver of ``ik/_view.py`` would go on
 running the old occlusion test. :func:`reachmap.runtime.configure` calls :func:`refresh`,
 which compares one hash of all the kernel source files with the one stored beside each
 cache folder and, where it differs, removes the package's numba cache files there, so that
@@ -159,3 +159,19 @@ def refresh(pkg_dir: Path, env: Mapping[str, str] | None = None) -> bool:
         except OSError:
             pass
     return removed
+
+
+def is_cached(pkg_dir: Path, module: str, kernel: str,
+              env: Mapping[str, str] | None = None) -> bool:
+    """Whether numba's cache holds an index for ``kernel`` (a top-level function name) of
+    ``module`` (a path relative to ``pkg_dir``, e.g. ``"ik/_view.py"``) in any of the
+    folders numba reads (:func:`cache_dirs`): numba names it
+    ``<module stem>.<kernel>-<line>.py<version>.nbi``."""
+    stem = Path(module).stem
+    for cache, _ in cache_dirs(pkg_dir, (module,), env):
+        try:
+            if any(cache.glob(f"{stem}.{kernel}-*.nbi")):
+                return True
+        except OSError:
+            continue
+    return False

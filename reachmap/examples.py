@@ -20,7 +20,6 @@ by the environment variable ``REACHMAP_MAP``, else the checkout's ``maps/ROBOT.h
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 import time
 from dataclasses import replace
@@ -192,10 +191,7 @@ def load_or_build_map(robot: str = "spot_z1", path: str | os.PathLike[str] | Non
 def _build_and_save(src: Any, p: Path, grid: GridConfig, config: BuildConfig | None,
                     *, replace_file: bool, progress: bool) -> ReachMap:
     """Build the map of ``src`` on ``grid`` and save it at ``p``."""
-    from reachmap.builder import BuildConfig, build_maps
-    from reachmap.builder.progress import progress_bar
-    from reachmap.io import save_map
-    from reachmap.model.registry import load_robot
+    from reachmap.builder import BuildConfig, build_map_file
 
     cfg = replace(config if config is not None else BuildConfig(), grid=grid)
     est = _estimate_seconds(cfg.grid.resolution, len(cfg.grid.radii))
@@ -205,16 +201,8 @@ def _build_and_save(src: Any, p: Path, grid: GridConfig, config: BuildConfig | N
     print(f"{head}; roughly {_fmt_seconds(est)} on a 2-core machine, plus a one-time "
           "compilation of the kernels on first use", file=sys.stderr)
     p.parent.mkdir(parents=True, exist_ok=True)
-    ckpt = p.with_name(p.name + ".partial")
-    cb, close = progress_bar() if progress else (None, lambda: None)
     t0 = time.perf_counter()
-    try:
-        m = build_maps(load_robot(src), src.urdf_text, src.toml_text, src.sha256, cfg,
-                       progress=cb, checkpoint_dir=ckpt)
-    finally:
-        close()
-    save_map(m, p, overwrite=replace_file)
-    shutil.rmtree(ckpt, ignore_errors=True)
+    m = build_map_file(src, p, cfg, progress=progress, overwrite=replace_file)
     print(f"wrote {p} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return m
 

@@ -23,7 +23,18 @@ from typing import Any
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""The map schema this reachmap writes. 2 added ``moving`` (which joints each map's
+witnesses solve over); files of schema 1 still load (every joint moving)."""
+
+READABLE_SCHEMAS = (1, 2)
+"""The map schemas this reachmap reads."""
+
+
+def _default_moving(m: ManipulationMap | ObservationMap) -> None:
+    """``moving`` None -> every joint of the witnesses (the last axis of q) moves."""
+    if m.moving is None:
+        object.__setattr__(m, "moving", np.ones(m.q.shape[-1], dtype=bool))
 
 
 @dataclass(frozen=True)
@@ -35,6 +46,11 @@ class ManipulationMap:
     feasible: np.ndarray  # bool, shape (nx, ny)
     q: np.ndarray  # witness arm configuration [rad], shape (nx, ny, nq); NaN where infeasible
     quality: np.ndarray  # witness quality score [-], shape (nx, ny); NaN where infeasible
+    moving: np.ndarray | None = None  # bool (nq,): the joints the witnesses solve over (the
+    #   tool's chain); the others hold their stow values. None on construction: every joint
+
+    def __post_init__(self) -> None:
+        _default_moving(self)
 
     @property
     def resolution(self) -> float:
@@ -56,6 +72,11 @@ class ObservationMap:
     feasible: np.ndarray  # bool, shape (nr, nx, ny)
     q: np.ndarray  # witness arm configuration [rad], shape (nr, nx, ny, nq)
     quality: np.ndarray  # witness quality score [-], shape (nr, nx, ny)
+    moving: np.ndarray | None = None  # bool (nq,): the joints the witnesses solve over (the
+    #   camera's chain; none for a camera fixed to the body). None on construction: every joint
+
+    def __post_init__(self) -> None:
+        _default_moving(self)
 
     @property
     def resolution(self) -> float:
@@ -97,6 +118,15 @@ class ReachMap:
     reachmap_version: str = ""
     schema_version: int = SCHEMA_VERSION
     extra: dict[str, Any] = field(default_factory=dict)  # build statistics
+
+    def moving_joints(self, which: str) -> tuple[str, ...]:
+        """The joints whose values map ``which`` (``"manipulation"`` or ``"observation"``)
+        solved for; its witnesses hold the other joints of :attr:`joint_names` at their stow
+        values (a head camera's R_o: the arm; its R_m: the head)."""
+        if which not in ("manipulation", "observation"):
+            raise ValueError(f"which must be 'manipulation' or 'observation', got {which!r}")
+        mv = getattr(self, which).moving
+        return tuple(n for n, m in zip(self.joint_names, mv, strict=True) if m)
 
 
 def world_to_body(body_pose: np.ndarray, points_w: np.ndarray) -> np.ndarray:

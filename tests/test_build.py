@@ -13,7 +13,7 @@ from reachmap.analysis.problem_types import classify
 from reachmap.builder import BuildConfig, build_maps
 from reachmap.config import GridConfig
 from reachmap.constraints import epmc, nsv, occlusion
-from reachmap.ik._solvers import solve_pointat_batch
+from reachmap.ik import solve_pointat_batch
 from reachmap.model.kinematics import fk_batch
 
 
@@ -239,7 +239,7 @@ def test_flood_retries_misses_from_their_best_end_points():
     end point its miss score ranks best; solved cells are not retried, and the retry's own
     misses are not retried again."""
     from reachmap.builder._flood import _Flood
-    from reachmap.ik._solvers import IKResult
+    from reachmap.ik import IKResult
 
     nq, calls = 3, []
     goal = np.array([0.5, -0.2, 0.1])
@@ -274,7 +274,7 @@ def test_flood_solves_colliding_cells_again_with_the_early_solver():
     """A cell whose every valid solution collides is solved again from its own seeds by
     the early solver (before any perturbed retry); a cell with a free solution is not."""
     from reachmap.builder._flood import _Flood
-    from reachmap.ik._solvers import IKResult
+    from reachmap.ik import IKResult
 
     nq, calls = 2, []
 

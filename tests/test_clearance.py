@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from reachmap.constraints import nsv, occlusion
-from reachmap.ik._solvers import solve_view_clear_batch
+from reachmap.ik import solve_view_clear_batch
 from reachmap.model.clearance import _arm_clearance, _point_box_distance
 from reachmap.model.kinematics import _fk, fk_batch
 
@@ -153,7 +153,7 @@ def test_clear_pointat_solver_frees_colliding_solutions(spot, rng):
     some; every one it returns as ok holds EPMC at its target (Pinocchio FK) within the
     joint limits."""
     from reachmap.constraints import epmc
-    from reachmap.ik._solvers import solve_pointat_clear_batch
+    from reachmap.ik import solve_pointat_clear_batch
 
     task = spot.config.task
     dmid = 0.5 * (task.eps_min + task.eps_max)

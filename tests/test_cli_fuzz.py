@@ -115,6 +115,7 @@ KINDS: dict[tuple[str, str], str] = {
     ("validate", "--restarts"): "pos_int",
     ("validate", "--power"): "nonneg_int",
     ("validate", "--dense-ring"): "nonneg_int",
+    ("validate", "--distance-samples"): "nonneg_int_or_all",
     ("plan", "--start"): "tuple3",
     ("plan", "--end"): "tuple3",
     ("plan", "--troi"): "tuple3_pos_last",
@@ -172,6 +173,8 @@ def _floats(s: str) -> list[float] | None:
 
 def must_reject(kind: str, s: str) -> bool:
     """The contract: True when ``s`` is not a valid value of this kind."""
+    if kind == "nonneg_int_or_all":
+        return s.strip().lower() != "all" and must_reject("nonneg_int", s)
     if kind.startswith("tuple"):
         k = int(kind[5])
         v = _floats(s)
@@ -345,7 +348,8 @@ def test_valid_values_still_parse():
     p = get_argument_parser()
     good = {"pos_float": "0.25", "nonneg_float": "0", "float": "-1", "nonneg_int": "0",
             "pos_int": "3", "tuple2": "0.1,-0.2", "tuple3": "1,-2,0.5",
-            "tuple3_pos_last": "1,1,0.25", "tuple4_nonneg": "0.3,1,0.5,1.2"}
+            "tuple3_pos_last": "1,1,0.25", "tuple4_nonneg": "0.3,1,0.5,1.2",
+            "nonneg_int_or_all": "all"}
     for cmd, opt in _fuzz_targets():
         v = good[KINDS[(cmd, opt)]]
         assert not must_reject(KINDS[(cmd, opt)], v)

@@ -64,7 +64,10 @@ def build_cmd(out: Path, *extra: str) -> list[str]:
 
 
 def one_line(err: str) -> str:
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    """The one line of an error, after the robot check's warnings (``reachmap build``
+    prints those first: the built-in spot_z1's feet are 3.4 mm above the ground)."""
+    lines = [ln for ln in err.strip().splitlines()
+             if ln.strip() and not ln.startswith("reachmap: warning:")]
     assert len(lines) == 1, err
     return lines[0]
 

@@ -108,8 +108,10 @@ def test_bad_aims_pose_targets_and_fk_raise_input_error(spot, rng):
 
 def test_every_kernel_compiles_once(spot, rng):
     """Calls with different options and array layouts (non-contiguous seeds, (n, nq)
-    seeds, integer thresholds) reuse the one compiled signature of each batch kernel."""
-    from reachmap.ik import _solvers as S
+    seeds, one seed per target, read-only views, integer thresholds) reuse the one
+    compiled signature of each batch kernel."""
+    from reachmap.ik import _pointat as P
+    from reachmap.ik import _view as V
 
     tg = _targets(rng, 3)
     discs = np.concatenate([tg[:, :2], np.full((3, 1), 0.25)], 1)
@@ -120,7 +122,11 @@ def test_every_kernel_compiles_once(spot, rng):
     solve_pointat_clear_batch(spot, tg.astype(np.float32), seeds, iters=2)
     solve_view_batch(spot, discs, seeds[:, ::2], max_iter=2, good=1, refine_iters=2)
     solve_view_clear_batch(spot, discs, seeds, iters=2)
-    for k in (S._epmc_batch, S._nsv_batch):
+    # one seed per target (the broadcast aims are then contiguous) and read-only inputs
+    ro = np.broadcast_to(seeds[:1, :1], (3, 1, spot.nq))
+    solve_pointat_batch(spot, np.broadcast_to(tg[:1], tg.shape), ro, max_iter=2)
+    solve_view_batch(spot, np.broadcast_to(discs[:1], discs.shape), ro, max_iter=1)
+    for k in (P._epmc_batch, V._nsv_batch):
         assert len(k.signatures) == 1, k.signatures
-    for k in (S._view_refine, S._view_objective, S._pointat_verdict):
+    for k in (V._view_refine, V._view_objective, P._pointat_verdict):
         assert len(k.signatures) <= 1, k.signatures

@@ -9,7 +9,7 @@ import reachmap
 from reachmap import _jitcache
 
 PKG = Path(reachmap.__file__).resolve().parent
-NAMES = ("kinematics.py", "constraints/nsv.py", "ik/_solvers.py")
+NAMES = ("kinematics.py", "constraints/nsv.py", "ik/_view.py")
 
 
 _CACHING = {"njit", "jit", "vectorize", "guvectorize", "cfunc", "stencil"}
@@ -53,7 +53,7 @@ def test_every_kernel_module_is_found():
     # a kernel module left out would keep serving stale code to the kernels that call it
     found = set(_jitcache.kernel_modules(PKG))
     assert found == _ast_kernel_modules(PKG)
-    assert {"ik/_solvers.py", "model/kinematics.py", "planning/_search.py"} <= found
+    assert {"ik/_view.py", "model/kinematics.py", "planning/_search.py"} <= found
 
 
 def test_a_factory_and_the_modules_it_decorates_are_found(tmp_path):
@@ -97,7 +97,7 @@ def test_caches_of_changed_kernels_are_removed(tmp_path):
     assert _jitcache.refresh(pkg)  # no stamp yet: unknown sources
     assert _numba_files(pkg) == []
     assert len(list(pkg.rglob("*.pyc"))) == len(NAMES)  # others stay
-    (pkg / "ik" / "__pycache__" / "_solvers.k-1.py311.nbi").write_bytes(b"index")
+    (pkg / "ik" / "__pycache__" / "_view.k-1.py311.nbi").write_bytes(b"index")
     assert not _jitcache.refresh(pkg)  # same sources: the new cache is kept
     assert len(_numba_files(pkg)) == 1
     # an edit of one module (here nsv.py) invalidates the caches of all of them
@@ -109,7 +109,7 @@ def test_caches_of_changed_kernels_are_removed(tmp_path):
 def test_a_new_kernel_module_invalidates_the_caches(tmp_path):
     pkg = _fake_package(tmp_path)
     _jitcache.refresh(pkg)
-    (pkg / "ik" / "__pycache__" / "_solvers.k-1.py311.nbi").write_bytes(b"index")
+    (pkg / "ik" / "__pycache__" / "_view.k-1.py311.nbi").write_bytes(b"index")
     (pkg / "plain.py").write_text("@numba.njit(cache=True)\ndef k(): pass\n")
     assert _jitcache.refresh(pkg)
     assert _numba_files(pkg) == []
@@ -174,3 +174,55 @@ def test_refresh_clears_numba_cache_dir_and_an_existing_user_folder(tmp_path):
         _jitcache.refresh(pkg, env)
         assert not list(user[0].glob("*.nbi"))
         assert all(not d.exists() for d in user[1:])
+
+
+def test_is_cached_looks_for_the_kernels_index_where_numba_keeps_it(tmp_path):
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path)}
+    assert not _jitcache.is_cached(PKG, "ik/_view.py", "_nsv_batch", env)
+    (folder,) = [d for d, _ in _jitcache.cache_dirs(PKG, ("ik/_view.py",), env)]
+    folder.mkdir(parents=True)
+    (folder / "_view._nsv_batch_other-12.py311.nbi").write_bytes(b"")  # another kernel
+    (folder / "_view._nsv_batch-1328.py311.1.nbc").write_bytes(b"")  # data, no index
+    assert not _jitcache.is_cached(PKG, "ik/_view.py", "_nsv_batch", env)
+    (folder / "_view._nsv_batch-1328.py311.nbi").write_bytes(b"")
+    assert _jitcache.is_cached(PKG, "ik/_view.py", "_nsv_batch", env)
+    assert not _jitcache.is_cached(PKG, "ik/_view.py", "_epmc_batch", env)
+
+
+def test_the_second_compile_process_starts_only_when_it_helps(tmp_path, monkeypatch):
+    """No second process when the R_o kernels are cached or REACHMAP_PRECOMPILE=0; the
+    progress weights then count the compile times of the uncached families only."""
+    from reachmap.builder import _warmup
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv(_warmup.ENV, "0")
+    w = _warmup.start_warmup()
+    assert w.proc is None and all(w.cold.values())
+    assert w.compile_seconds() == _warmup.COMPILE_SECONDS  # the build compiles them all
+    assert not w.wait()
+    started = []
+    monkeypatch.setenv(_warmup.ENV, "1")
+    monkeypatch.setattr(_warmup, "allowed", lambda env=None: True)
+    monkeypatch.setattr(_warmup.subprocess, "Popen",
+                        lambda argv, **kw: started.append(argv) or _FakeProc())
+    w = _warmup.start_warmup()
+    assert started and started[0][-1] == "reachmap.builder._warmup"
+    assert w.compile_seconds()["observation"] == 0.0  # compiled beside the build
+    assert w.compile_seconds()["manipulation"] == _warmup.COMPILE_SECONDS["manipulation"]
+    assert w.wait() and w.proc is None
+    monkeypatch.setattr(_warmup, "uncached", lambda env=None: dict.fromkeys(
+        _warmup.COMPILE_SECONDS, False))
+    started.clear()
+    w = _warmup.start_warmup()  # everything cached: nothing to start, nothing to weigh
+    assert not started and w.proc is None and not any(w.compile_seconds().values())
+
+
+class _FakeProc:
+    def poll(self):
+        return 0
+
+    def wait(self, timeout=None):
+        return 0
+
+    def kill(self):
+        raise AssertionError("a finished process is not killed")

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reachmap.errors import MapFormatError, MapMismatchError, ReachmapError
+from reachmap.errors import InputError, MapFormatError, MapMismatchError, ReachmapError
 from reachmap.io import hdf5 as mapio
 from reachmap.io.hdf5 import (
     MapWriteError,
@@ -38,12 +38,14 @@ ARRAYS = [
     "/manipulation/feasible",
     "/manipulation/q",
     "/manipulation/quality",
+    "/manipulation/moving",
     "/observation/x",
     "/observation/y",
     "/observation/r",
     "/observation/feasible",
     "/observation/q",
     "/observation/quality",
+    "/observation/moving",
 ]
 TEXTS = ["/robot/urdf", "/robot/toml"]
 ROOT_ATTRS = [
@@ -211,7 +213,8 @@ def test_layout_is_self_describing(saved):
         for name in ("/manipulation/q", "/observation/q"):
             assert f[name].compression == "gzip" and f[name].shuffle
         for name in ARRAYS[1:]:
-            assert f[name].dtype == (np.uint8 if name.endswith("feasible") else np.float64)
+            assert f[name].dtype == (np.uint8 if name.endswith(("feasible", "moving"))
+                                     else np.float64)
         assert f["/manipulation/q"].shape == (12, 9, 6)
         assert f["/observation/q"].shape == (3, 12, 9, 6)
         assert f["/observation/feasible"].shape == (3, 12, 9)
@@ -921,3 +924,116 @@ def test_without_witnesses_the_q_arrays_are_not_read(saved):
         load_map(p)
     back = load_map(p, witnesses=False)  # not read, so not checked: stated in load_map
     assert np.array_equal(back.manipulation.feasible, m.manipulation.feasible)
+
+
+# --------------------------------------------------------------------------------------
+# loading without the witnesses, or with witnesses read row by row
+# --------------------------------------------------------------------------------------
+
+
+def test_load_without_witnesses_keeps_everything_else(saved):
+    m, p = saved
+    w = load_map(p, witnesses=False)
+    assert w.manipulation.q.shape == m.manipulation.q.shape[:-1] + (0,)
+    assert w.observation.q.shape == m.observation.q.shape[:-1] + (0,)
+    for g in ("manipulation", "observation"):
+        a, b = getattr(m, g), getattr(w, g)
+        assert np.array_equal(a.feasible, b.feasible)
+        assert np.array_equal(a.quality, b.quality, equal_nan=True)
+
+
+def test_lazy_witness_rows_equal_the_eager_ones(saved):
+    m, p = saved
+    lz = load_map(p, witnesses="lazy")
+    assert lz.manipulation.q.shape == m.manipulation.q.shape
+    assert lz.observation.q.shape == m.observation.q.shape
+    for c in np.ndindex(*m.manipulation.feasible.shape):
+        assert np.array_equal(lz.manipulation.q[c], m.manipulation.q[c], equal_nan=True)
+    for c in list(np.ndindex(*m.observation.feasible.shape))[::7]:
+        assert np.array_equal(lz.observation.q[c], m.observation.q[c], equal_nan=True)
+    assert np.array_equal(np.asarray(lz.observation.q), m.observation.q, equal_nan=True)
+
+
+def test_lazy_witnesses_refuse_slices_and_bad_indices(saved):
+    _, p = saved
+    q = load_map(p, witnesses="lazy").manipulation.q
+    with pytest.raises(TypeError, match="one row at a time"):
+        q[0]
+    with pytest.raises(TypeError, match="one row at a time"):
+        q[0, :]
+    with pytest.raises(IndexError, match="out of range"):
+        q[0, 10**6]
+    with pytest.raises(InputError, match="lazy"):
+        load_map(p, witnesses="sometimes")
+
+
+def test_lazy_witness_read_fails_on_a_changed_file(saved):
+    m, p = saved
+    q = load_map(p, witnesses="lazy").manipulation.q
+    save_map(m, p, overwrite=True)  # same content, a new file (atomic rename)
+    with pytest.raises(MapFormatError, match="changed since it was loaded"):
+        q[0, 0]
+
+
+def test_lazy_witness_read_fails_on_a_flipped_chunk(saved):
+    _, p = saved
+    lz = load_map(p, witnesses="lazy")
+    st = p.stat()
+    flip_chunk(p, "/manipulation/q")
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))  # hide the edit from the file check
+    with pytest.raises(MapFormatError, match="/manipulation/q"):
+        for c in np.ndindex(*lz.manipulation.feasible.shape):
+            lz.manipulation.q[c]
+    with pytest.raises(MapFormatError, match="/manipulation/q"):
+        np.asarray(lz.manipulation.q)
+
+
+# --------------------------------------------------------------------------------------
+# schema 2: the joints each map moves
+# --------------------------------------------------------------------------------------
+
+
+def test_moving_joints_round_trip(tmp_path):
+    """A head-camera robot: R_m moves the arm joints 0-3, R_o the head joints 4-5 (every
+    witness is a whole configuration; the joints a map does not move are held)."""
+    base = make_map()
+    mv_m = np.array([1, 1, 1, 1, 0, 0], dtype=bool)
+    m = dataclasses.replace(base, manipulation=dataclasses.replace(base.manipulation,
+                                                                   moving=mv_m),
+                            observation=dataclasses.replace(base.observation, moving=~mv_m))
+    back = load_map(save_map(m, tmp_path / "m.h5"))
+    assert back.moving_joints("manipulation") == m.joint_names[:4]
+    assert back.moving_joints("observation") == m.joint_names[4:]
+    assert_maps_equal(back, m)
+    # a body camera: R_o moves no joint at all
+    body = dataclasses.replace(m, observation=dataclasses.replace(
+        m.observation, moving=np.zeros(6, dtype=bool)))
+    assert load_map(save_map(body, tmp_path / "b.h5")).moving_joints("observation") == ()
+    assert make_map().moving_joints("observation") == make_map().joint_names  # default: all
+
+
+def test_moving_mask_must_have_one_entry_per_joint(tmp_path):
+    m = make_map()
+    bad = dataclasses.replace(m, manipulation=dataclasses.replace(
+        m.manipulation, moving=np.ones(5, dtype=bool)))
+    with pytest.raises(MapFormatError, match="/manipulation/moving.*6 booleans"):
+        save_map(bad, tmp_path / "m.h5")
+    assert not (tmp_path / "m.h5").exists()
+
+
+def test_schema_1_files_load_with_every_joint_moving(saved):
+    """Files written before the moving masks (schema 1) still load: every joint moves."""
+    m, p = saved
+    with h5py.File(p, "r+") as f:
+        del f["/manipulation/moving"], f["/observation/moving"]
+    set_attr(p, "schema_version", 1)
+    assert read_header(p)["schema_supported"]
+    back = load_map(p)
+    assert back.schema_version == 1
+    for w in ("manipulation", "observation"):
+        assert back.moving_joints(w) == m.joint_names
+    assert_maps_equal(dataclasses.replace(back, schema_version=SCHEMA_VERSION), m)
+    assert load_map(p, witnesses="lazy").moving_joints("observation") == m.joint_names
+    set_attr(p, "schema_version", 2)  # a schema 2 file must have them
+    with pytest.raises(MapFormatError, match="/manipulation/moving"):
+        load_map(p)

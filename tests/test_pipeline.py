@@ -29,7 +29,7 @@ from reachmap.builder._layers import _Layer
 from reachmap.builder.progress import _Reporter, progress_bar
 from reachmap.config import GridConfig
 from reachmap.errors import ConfigError
-from reachmap.ik._solvers import IKResult
+from reachmap.ik import IKResult
 
 
 def _sha(a: np.ndarray) -> str:
@@ -281,6 +281,56 @@ def test_progress_eta_is_within_a_factor_2_from_a_quarter_of_the_way():
         if done >= total / 4 and end - t > 1.0:
             eta = t * (total - done) / done
             assert 0.5 <= eta / (end - t) <= 2.0, (t, done, total)
+
+
+def _default_build_units(compile_s=None):
+    """The progress weights of the default build (its grid, every pass on) and its layers'
+    real seconds: the weights scaled to REFERENCE_SECONDS."""
+    import types
+
+    from reachmap.builder._pipeline import (
+        DEFAULT_PIPELINE,
+        REFERENCE_CELLS,
+        REFERENCE_SECONDS,
+        _stage_steps,
+    )
+
+    cfg = BuildConfig()
+    b = types.SimpleNamespace(cfg=cfg, radii=cfg.grid.radii, shape=(464, REFERENCE_CELLS // 464),
+                              jm=np.arange(3))
+    warm = _stage_steps(b, DEFAULT_PIPELINE)
+    return _stage_steps(b, DEFAULT_PIPELINE, compile_s), warm, REFERENCE_SECONDS / sum(warm)
+
+
+@pytest.mark.parametrize("background", [True, False])
+def test_progress_eta_of_a_cold_build_is_within_a_factor_2_from_a_quarter_of_the_way(
+        background):
+    """A first build compiles the kernels: the sampling's, R_m's and R_o's before their first
+    layers (R_o's in a second process: no wait). With the compile times in the weights the
+    estimate holds; without them (weights of a warm build) it would be off by more."""
+    from reachmap.builder._warmup import COMPILE_SECONDS, Warmup
+
+    w = Warmup(object() if background else None, dict.fromkeys(COMPILE_SECONDS, True))
+    cold, warm, s_per_unit = _default_build_units(w.compile_seconds())
+    rng = np.random.default_rng(1)
+    seconds = [c * s_per_unit * rng.uniform(0.7, 1.4) for c in warm]
+    first_o = 1 + 1  # the sampling, R_m's one layer, then R_o's first
+    seconds[0] += COMPILE_SECONDS["sampling"]
+    seconds[1] += COMPILE_SECONDS["manipulation"]
+    if not background:  # else compiled in the second process, ready in time
+        seconds[first_o] += COMPILE_SECONDS["observation"]
+
+    def worst(costs):
+        calls, _ = _fake_build(costs, seconds)
+        end, out = calls[-1][0], 1.0
+        for t, done, total in calls[:-1]:
+            if done >= total / 4 and end - t > 1.0:
+                r = t * (total - done) / done / (end - t)
+                out = max(out, r, 1 / r)
+        return out
+
+    assert worst(cold) <= 2.0
+    assert worst(warm) > worst(cold)  # the compile weights are what makes it hold
 
 
 def test_progress_bar_on_a_terminal_rounds_down():

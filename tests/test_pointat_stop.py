@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from reachmap.constraints import epmc
-from reachmap.ik._solvers import solve_pointat_batch
+from reachmap.ik import solve_pointat_batch
 from reachmap.model.kinematics import fk_batch
 
 

@@ -288,3 +288,27 @@ def test_occlusion_boxes_contain_every_fixed_body_shape(spot, b1):
             pB = p @ M.rotation.T + M.translation + [0.0, 0.0, r.config.body_height]
             local = (pB - T[:3, 3]) @ T[:3, :3]
             assert (np.abs(local) <= half + 1e-12).all(), o.name
+
+
+def test_min_clearance_is_a_task_key_that_old_maps_lack():
+    """[task] min_clearance [m]: default 0.0, >= 0; a map's config_json written before the
+    key existed reads back as 0.0."""
+    from reachmap.config import TaskConfig
+
+    old = {"eps_min": 0.05, "eps_max": 0.10, "delta": 0.25, "pointing_tol_deg": 5.0, "xi": 2.0}
+    assert TaskConfig.from_dict(old).min_clearance == 0.0
+    assert TaskConfig.from_dict({**old, "min_clearance": 0.01}).min_clearance == 0.01
+    with pytest.raises(ConfigError, match="min_clearance"):
+        TaskConfig.from_dict({**old, "min_clearance": -0.001})
+    t = TaskConfig(min_clearance=0.02)
+    import dataclasses
+
+    assert TaskConfig.from_dict(dataclasses.asdict(t)) == t
+
+
+def test_builtin_configs_round_trip_through_to_dict(spot_source):
+    cfg = spot_source.config
+    assert RobotConfig.from_dict(cfg.to_dict()) == cfg
+    assert set(cfg.to_dict()) == {"name", "urdf", "body_height", "arm_mount", "tool_frame",
+                                  "tool_axis", "camera_frame", "camera", "task",
+                                  "locked_joints", "description"}

@@ -98,7 +98,7 @@ def test_mirror_fill_seeds_mirror_cells_with_mirrored_witnesses():
     witness; the result is checked like any other (here: a cell the solver rejects stays
     infeasible, and is not tried again)."""
     from reachmap.builder._flood import _Flood, _mirror_fill
-    from reachmap.ik._solvers import IKResult
+    from reachmap.ik import IKResult
 
     calls = []
     bad = (1, 2)  # the solver fails this cell
@@ -131,3 +131,47 @@ def test_mirror_fill_seeds_mirror_cells_with_mirrored_witnesses():
     mirrored = [s for c, s in calls for k in range(len(c)) if tuple(c[k]) == (1, 2)
                 and np.allclose(s[k, 0], [-0.2, 0.2])]
     assert len(mirrored) == 1
+
+
+def test_the_verdict_names_what_breaks_the_symmetry(spot):
+    """mirror_verdict says which joint is off the plane or tilted, which frame does not
+    mirror; a plain symmetry has a zero offset."""
+    from reachmap.model.symmetry import mirror_verdict
+
+    c = spot.chain
+    v = mirror_verdict(c, _frames(spot))
+    assert v.symmetric and not np.any(v.offset) and "mirror" in v.reason
+    off = mirror_verdict(_replace_joint(c, 2, pos=c.pos[2] + [0.0, 0.01, 0.0]), _frames(spot))
+    assert off.signs is None and "joint 'joint3' is off the x-z plane" in off.reason
+    assert "10.0 mm" in off.reason
+    tilt = np.array([0.0, np.sin(0.1), np.cos(0.1)])
+    v = mirror_verdict(_replace_joint(c, 0, axis=tilt), _frames(spot))
+    assert "joint 'joint1' has its axis" in v.reason and "5.7 deg out of the plane" in v.reason
+    a = 0.2  # a camera rolled about its optical axis: no joint offset makes it mirror
+    roll = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    cam = dataclasses.replace(spot.camera, rot=spot.camera.rot @ roll)
+    v = mirror_verdict(c, [(spot.tool, spot.tool_axis), (cam, None)])
+    assert v.signs is None and "'camera_optical' does not mirror" in v.reason
+
+
+@pytest.mark.parametrize("turn_deg", [90.0, -30.0])
+def test_a_camera_turned_about_the_last_joint_mirrors_with_an_offset(spot, rng, turn_deg):
+    """The camera turned about joint6's axis (the torch's) from its symmetric place: the
+    same robot up to a shift of joint6; s * q + offset mirrors it (Pinocchio-free check
+    with the chain's own kinematics, and the offset is -2 x the turn)."""
+    from reachmap.model.kinematics import fk_batch
+    from reachmap.model.symmetry import mirror_verdict
+
+    t = np.radians(turn_deg)
+    Rx = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    cam = dataclasses.replace(spot.camera, rot=Rx @ spot.camera.rot, pos=Rx @ spot.camera.pos)
+    frames = [(spot.tool, spot.tool_axis), (cam, None)]
+    assert mirror_signs(spot.chain, frames) is None
+    v = mirror_verdict(spot.chain, frames)
+    assert v.with_offset and "joint 'joint6'" in v.reason
+    want = np.remainder(-2 * t + np.pi, 2 * np.pi) - np.pi
+    np.testing.assert_allclose(v.offset, [0, 0, 0, 0, 0, want], atol=1e-9)
+    Q = rng.uniform(spot.chain.lower, spot.chain.upper, (20, spot.nq))
+    C, Cm = fk_batch(spot.chain, cam, Q), fk_batch(spot.chain, cam, Q * v.signs + v.offset)
+    np.testing.assert_allclose(Cm[:, :3, 3], C[:, :3, 3] @ MIRROR, atol=1e-12)
+    np.testing.assert_allclose(Cm[:, :3, :3], MIRROR @ C[:, :3, :3] @ FLIP_X, atol=1e-12)

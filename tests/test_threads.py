@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from reachmap import _threads
-from reachmap.ik._solvers import solve_pointat_batch, solve_view_batch
+from reachmap.ik import solve_pointat_batch, solve_view_batch
 
 # the package requires tbb where its wheels exist (pyproject.toml)
 HAS_TBB_WHEEL = platform.machine() in ("x86_64", "AMD64")
@@ -23,7 +23,7 @@ import sys
 import numpy as np
 import numba
 from reachmap.model.registry import load_robot
-from reachmap.ik._solvers import solve_pointat_batch, solve_view_batch
+from reachmap.ik import solve_pointat_batch, solve_view_batch
 d = np.load(sys.argv[1])
 robot = load_robot("spot_z1")
 v = solve_view_batch(robot, d["discs"], d["seeds"], max_iter=10, good=0.05,

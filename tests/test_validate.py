@@ -371,8 +371,9 @@ def test_cli_validate_fails_on_a_bad_witness(clean_map, tmp_path, capsys):
     rep = json.loads(cap.out)
     assert rep["witnesses"]["ok"] is False and rep["false_negatives"] is None
     assert rep["witnesses"]["manipulation"]["failed"] == 1
-    last = cap.err.strip().splitlines()
-    assert len(last) == 1 and f"R_m cell {cell}" in last[0]
+    lines = cap.err.strip().splitlines()  # progress (not a terminal), then one error line
+    assert all(ln.startswith("validate: ") for ln in lines[:-1]), lines
+    assert lines[-1].startswith("reachmap: validate: ") and f"R_m cell {cell}" in lines[-1]
 
 
 def test_cli_validate_bad_input(tmp_path, capsys):

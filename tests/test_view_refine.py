@@ -9,7 +9,8 @@ from scipy.optimize import minimize
 
 from reachmap.analysis.validate import _border, _inner_border
 from reachmap.constraints import nsv, occlusion
-from reachmap.ik._solvers import _minmax_step, solve_view_batch
+from reachmap.ik import solve_view_batch
+from reachmap.ik._maxmin import _minmax_step
 from reachmap.model.kinematics import fk_batch
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from reachmap.analysis.validate import cross_check_border
 from reachmap.builder._layers import _NEIGHBOURS, _distinct
-from reachmap.ik._solvers import solve_view_batch
+from reachmap.ik import solve_view_batch
 from reachmap.io.hdf5 import load_map
 from reachmap.maps import grid_index
 from reachmap.model.registry import robot_from_texts

@@ -2,7 +2,7 @@
 
 :class:`EpmcVerifier` decides whether the tool can satisfy EPMC (eq. 5) at a world MPOI
 from a given body pose: the MPOI is expressed in B and the compiled point-at IK of
-:mod:`reachmap.ik._solvers` is run from the R_m witnesses of the nearest map cells plus fixed random
+:mod:`reachmap.ik._pointat` is run from the R_m witnesses of the nearest map cells plus fixed random
 restarts; a solution counts only if it satisfies EPMC exactly at the MPOI, within joint
 limits and (when the map was collision-checked) collision-free. The Table II study uses
 it to verify success "with the arm's IK from the chosen body pose".

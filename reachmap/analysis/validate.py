@@ -19,7 +19,7 @@ shares none of the builder's numerical code path:
   closed-form area to 0.5 %);
 * the false-negative search uses scipy (``least_squares`` with the trust-region
   reflective method for EPMC, bounded Nelder-Mead for NSV) with its own random restarts,
-  not the damped-least-squares / gradient-ascent solvers of :mod:`reachmap.ik._solvers`.
+  not the damped-least-squares / gradient-ascent solvers of :mod:`reachmap.ik`.
 
 Check names (the ``checks`` of a :class:`WitnessFailure`):
 
@@ -35,6 +35,21 @@ Check names (the ``checks`` of a :class:`WitnessFailure`):
                       coal's collision query says so, or its signed distance is below
                       -1e-6 m (two code paths of coal; the collision query alone, with
                       coal's default requests, missed torch-leg penetrations)
+``min_clearance``     the witness's coal signed distance is below the task's
+                      ``min_clearance`` [m] (only when that is > 0, and only for the
+                      witnesses whose distance was measured)
+
+Every witness gets the collision query. The signed distance (the second opinion, and the
+clearance distribution of :func:`clearance_summary`) costs far more on mesh geometry (0.08-
+0.6 s per witness with a 43,000-triangle hand mesh, against 0.1-1 ms for the collision
+query), so :func:`recheck_witnesses` can measure it on a random sample of the witnesses
+(``distance_samples``), in worker processes (``workers``; Pinocchio's ``computeDistances``
+holds the GIL, threads do not help), and with ``hulls=True`` on the convex hulls of the
+meshes first: a hull contains its mesh, so a pair's hull distance is a lower bound of its
+mesh distance, and the mesh distance of a pair is computed only when its hull distance is
+within :data:`_HULL_MARGIN` of the least distance found so far; the result is the mesh
+distance (the same numbers as without hulls), at the cost of hull queries for most pairs.
+:attr:`WitnessReport.distance` says what was done.
 
 Tolerance: ``tol`` (default 1e-9, in metres, radians or relative area) only absorbs
 floating-point differences between Pinocchio and the builder's compiled FK (they agree to
@@ -44,8 +59,9 @@ floating-point differences between Pinocchio and the builder's compiled FK (they
 from __future__ import annotations
 
 import math
+import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -56,19 +72,22 @@ from scipy.optimize import least_squares, minimize
 from reachmap.constraints import epmc as _epmc
 from reachmap.constraints import nsv as _nsv
 from reachmap.constraints import occlusion as _occ
-from reachmap.errors import MapFormatError
+from reachmap.errors import InputError, MapFormatError
 from reachmap.io.hdf5 import robot_sha256
 from reachmap.maps import ReachMap, grid_index
+from reachmap.model.clearance import clearance_summary
 from reachmap.model.registry import robot_from_texts
 from reachmap.model.robot import RobotModel
 
 __all__ = [
     "CHECKS",
+    "DEFAULT_DISTANCE_SAMPLES",
     "FNMapResult",
     "FNReport",
     "MapWitnessStats",
     "WitnessFailure",
     "WitnessReport",
+    "clearance_summary",
     "cross_check_border",
     "estimate_false_negatives",
     "estimate_search_power",
@@ -79,7 +98,7 @@ __all__ = [
 ]
 
 CHECKS = ("finite", "joint_limits", "epmc_distance", "epmc_pointing", "nsv_coverage",
-          "nsv_area_ratio", "nsv_xcheck", "occlusion", "collision")
+          "nsv_area_ratio", "nsv_xcheck", "occlusion", "collision", "min_clearance")
 _NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 #: Boundary points of the disc projected in the NSV cross-check.
 _XCHECK_POINTS = 128
@@ -93,6 +112,14 @@ _BUILD_OCCLUSION_RING = 128
 #: A witness whose coal signed distance is below minus this [m] collides, whatever the
 #: collision query says (the two queries are different code paths in coal).
 _PENETRATION_TOL = 1e-6
+#: Witnesses per map whose signed distance ``reachmap validate`` measures by default (a
+#: random sample; every witness still gets the collision query).
+DEFAULT_DISTANCE_SAMPLES = 2000
+#: With hulls, a mesh pair's exact distance is computed when its hull distance is below the
+#: least distance found so far plus this [m] (covers coal's GJK tolerance, ~1e-6 m).
+_HULL_MARGIN = 1e-3
+#: Progress callback ``progress(phase, done, total)`` (work units of that phase).
+ProgressFn = Callable[[str, int, int], None]
 #: Failures kept with full detail in a report (all are counted).
 _MAX_DETAILS = 200
 #: Z value of the 95 % two-sided normal quantile (Wilson interval).
@@ -100,6 +127,8 @@ _Z95 = 1.959963984540054
 
 
 # ----------------------------------------------------------------------- statistics
+
+
 
 
 def wilson_interval(k: int, n: int, z: float = _Z95) -> tuple[float, float]:
@@ -166,6 +195,13 @@ class MapWitnessStats:
             test samples 4x more points (128 on the boundary instead of 32): not a
             failure (the constraint is defined with 32), a measure of how much the
             sampled test can miss.
+        distance_candidates: witnesses eligible for the signed distance (finite joint
+            values, collisions checked).
+        distance_measured: witnesses whose signed distance was measured (all of the
+            candidates, or a random sample of them).
+        clearance: :func:`clearance_summary` of the measured signed distances (empty
+            when none was measured).
+        below_min_clearance: measured witnesses below the task's ``min_clearance``.
     """
 
     name: str
@@ -175,6 +211,10 @@ class MapWitnessStats:
     failures: list[WitnessFailure] = field(default_factory=list)
     worst: dict[str, dict[str, Any]] = field(default_factory=dict)
     occluded_dense: int = 0
+    distance_candidates: int = 0
+    distance_measured: int = 0
+    clearance: dict[str, Any] = field(default_factory=dict)
+    below_min_clearance: int = 0
 
     @property
     def failed(self) -> int:
@@ -196,6 +236,12 @@ class WitnessReport:
             report.
         seconds: wall time [s].
         dense_ring: boundary samples of the extra occlusion test (0: not run).
+        distance: how the signed distance was measured: ``samples`` (per map, None:
+            all), ``seed``, ``hulls`` (bool), ``meshes`` (mesh geometries of the
+            collision model), ``hull_vertices`` / ``mesh_vertices`` (summed over them),
+            ``exact_pairs`` (mesh pairs computed exactly in hull mode), ``workers``,
+            ``seconds`` (wall time of the distance phases), ``min_clearance`` [m] (the
+            task's; 0: no margin asked).
     """
 
     robot: str
@@ -206,6 +252,33 @@ class WitnessReport:
     provenance: list[str] = field(default_factory=list)
     seconds: float = 0.0
     dense_ring: int = 0
+    distance: dict[str, Any] = field(default_factory=dict)
+
+    def describe_distance(self) -> str:
+        """One line: what the signed-distance second opinion did, e.g. "signed distance
+        on 2,000 of 17,692 R_m and 2,000 of 530,339 R_o witnesses (random, seed 0),
+        convex hulls: no, 2 processes, 12.3 s"."""
+        if not self.collision_checked:
+            return "signed distance: not measured (the map makes no collision claim)"
+        d = self.distance
+        sm, so = self.manipulation, self.observation
+        if sm.distance_measured + so.distance_measured == 0:
+            return (f"signed distance: skipped (--distance-samples 0) on {sm.distance_candidates:,}"
+                    f" R_m and {so.distance_candidates:,} R_o witnesses; collision query only")
+        how = ("all" if d.get("samples") is None else f"random, seed {d.get('seed', 0)}")
+        if d.get("hulls") and not d.get("meshes"):
+            hull = "convex hulls: none needed (no mesh in the collision model)"
+        elif d.get("hulls"):
+            hull = (f"convex hulls: yes ({d.get('meshes', 0)} mesh(es), "
+                    f"{d.get('hull_vertices', 0):,} hull vertices of "
+                    f"{d.get('mesh_vertices', 0):,}; {d.get('exact_pairs', 0):,} mesh pair(s) "
+                    f"computed exactly)")
+        else:
+            hull = f"convex hulls: no ({d.get('meshes', 0)} mesh geometries)"
+        return (f"signed distance on {sm.distance_measured:,} of {sm.distance_candidates:,} "
+                f"R_m and {so.distance_measured:,} of {so.distance_candidates:,} R_o "
+                f"witnesses ({how}), {hull}, {d.get('workers', 1)} process(es), "
+                f"{d.get('seconds', 0.0):.1f} s")
 
     @property
     def ok(self) -> bool:
@@ -467,20 +540,134 @@ class _Checker:
         """Least signed distance [m] over the collision pairs (negative: penetration) of
         map-order configurations (n, nq): coal's distance query (GJK to convergence, EPA
         inside), a second opinion beside :meth:`collides`' collision query. 0 without
-        collision pairs."""
+        collision pairs.
+
+        Every query starts from coal's default GJK guess (no warm start from the previous
+        configuration), so that the answer of a configuration does not depend on the
+        ones before it (and worker processes give the serial loop's numbers).
+        """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out = np.zeros(len(Q))
         geom = self.robot.geom
         if len(geom.collisionPairs) == 0:
             return out
         if getattr(self, "_gd_dist", None) is None:
-            self._gd_dist = pin.GeometryData(geom)
+            self._gd_dist = _cold_distances(pin.GeometryData(geom))
         g = self._gd_dist
         for n, q in enumerate(Q):
             self.q_pin[self.idx] = q
             k = pin.computeDistances(self.model, self.data, geom, g, self.q_pin)
             out[n] = g.distanceResults[k].min_distance
         return out
+
+    def hull_model(self) -> dict[str, Any]:
+        """Build (once) the collision model with every mesh replaced by its convex hull
+        (coal ``buildConvexHull``, qhull); returns what was built: ``meshes``,
+        ``mesh_vertices``, ``hull_vertices`` (summed), ``hull_seconds``, ``failed``
+        (names of meshes whose hull could not be built: kept as meshes)."""
+        if getattr(self, "_hull", None) is not None:
+            return self._hull["info"]
+        import coal
+
+        t0 = time.perf_counter()
+        geom = self.robot.geom
+        gh = geom.copy()
+        hulled = np.zeros(len(gh.geometryObjects), dtype=bool)
+        info: dict[str, Any] = {"meshes": 0, "mesh_vertices": 0, "hull_vertices": 0,
+                                "failed": []}
+        for g, o in enumerate(gh.geometryObjects):
+            geo = o.geometry
+            if not isinstance(geo, coal.BVHModelBase):
+                continue
+            info["meshes"] += 1
+            info["mesh_vertices"] += int(geo.num_vertices)
+            try:
+                if getattr(geo, "convex", None) is None:
+                    geo.buildConvexHull(False, "Qt")
+                hull = geo.convex
+                if hull is None or int(hull.num_points) < 4:
+                    raise ValueError("degenerate hull")
+            except Exception:  # noqa: BLE001 - qhull on a degenerate mesh: keep the mesh
+                info["failed"].append(o.name)
+                continue
+            o.geometry = hull
+            hulled[g] = True
+            info["hull_vertices"] += int(hull.num_points)
+        pairs = np.array([bool(hulled[cp.first] or hulled[cp.second])
+                          for cp in gh.collisionPairs], dtype=bool)
+        info["hull_seconds"] = time.perf_counter() - t0
+        self._hull = {"geom": gh, "gd": _cold_distances(pin.GeometryData(gh)),
+                      "gd_mesh": _cold_distances(pin.GeometryData(geom)),
+                      "pairs": np.flatnonzero(pairs), "plain": np.flatnonzero(~pairs),
+                      "info": info, "exact": 0}
+        return info
+
+    def clearance_hulls(self, Q: np.ndarray) -> np.ndarray:
+        """:meth:`clearance` computed on the convex hulls first (:meth:`hull_model`): each
+        mesh pair whose hull distance is within :data:`_HULL_MARGIN` of the least
+        distance so far (in increasing hull distance) gets its mesh distance; the others
+        cannot be the least (hull distance <= mesh distance). Same values as
+        :meth:`clearance`, (n,) [m]; the number of exact pair queries is added to
+        ``self._hull["exact"]``."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = np.zeros(len(Q))
+        geom = self.robot.geom
+        if len(geom.collisionPairs) == 0:
+            return out
+        self.hull_model()
+        h = self._hull
+        gh, gd, gdm, mp, plain = h["geom"], h["gd"], h["gd_mesh"], h["pairs"], h["plain"]
+        if len(mp) == 0:
+            return self.clearance(Q)
+        res = gd.distanceResults
+        is_mesh = h.setdefault("is_mesh", set(int(k) for k in mp))
+        for n, q in enumerate(Q):
+            self.q_pin[self.idx] = q
+            k = pin.computeDistances(self.model, self.data, gh, gd, self.q_pin)
+            if k not in is_mesh:  # the least of all hull-model pairs is a plain pair
+                best = res[k].min_distance
+            else:
+                best = min((res[int(p)].min_distance for p in plain), default=math.inf)
+            dh = np.array([res[int(p)].min_distance for p in mp])
+            placed = False
+            for o in np.argsort(dh, kind="stable"):
+                if not dh[o] < best + _HULL_MARGIN:
+                    break
+                if not placed:
+                    pin.updateGeometryPlacements(self.model, self.data, geom, gdm)
+                    placed = True
+                best = min(best, pin.computeDistance(geom, gdm, int(mp[o])).min_distance)
+                h["exact"] += 1
+            out[n] = best
+        return out
+
+    def measure(self, what: str, Q: np.ndarray, *more: np.ndarray, **kw: Any) -> Any:
+        """The unit of work of the worker processes of :func:`recheck_witnesses`, on
+        map-order configurations Q (n, nq): ``collides`` (bool (n,)), ``clearance``
+        ([m], (n,)), ``clearance_hulls`` ((n, 2): the distance [m] and the number of mesh
+        pairs computed exactly for it), ``epmc`` (``more``: targets (n, 2) [m]; a list
+        of verdicts) or ``nsv`` (``more``: disc centres (n, 2) and radii (n,) [m];
+        ``dense_ring`` keyword; a list of verdicts)."""
+        if what == "epmc":
+            return [self.check_epmc(q, xy) for q, xy in zip(Q, more[0], strict=True)]
+        if what == "nsv":
+            return self.check_nsv_batch(Q, more[0], more[1], **kw)
+        if what == "collides":
+            return self.collides(Q)
+        if what == "clearance":
+            return self.clearance(Q)
+        if what == "clearance_hulls":
+            self.hull_model()
+            before = self._hull["exact"]
+            counts = np.zeros(len(np.atleast_2d(Q)))
+            out = np.zeros(len(counts))
+            for n, q in enumerate(np.atleast_2d(Q)):
+                c0 = self._hull["exact"]
+                out[n] = self.clearance_hulls(q[None])[0]
+                counts[n] = self._hull["exact"] - c0
+            self._hull["exact"] = before + int(counts.sum())
+            return np.column_stack([out, counts])
+        raise ValueError(f"unknown measure {what!r}")
 
     def _gdata(self) -> pin.GeometryData | None:
         """A GeometryData without GJK warm start and with contacts, or None if coal
@@ -575,6 +762,34 @@ class _Checker:
         return self.nsv_verdict(T, c, r, bool(inside[0]), float(poly[0]), failed, margins,
                                 dense_ring)
 
+    def check_nsv_batch(self, Q: np.ndarray, C: np.ndarray, R: np.ndarray,
+                        dense_ring: int = 0) -> list[_Verdict]:
+        """:meth:`check_nsv` of many witnesses: Q (n, nq), disc centres C (n, 2), radii R
+        (n,) [m]; the projections of the disc boundaries are computed in one batch."""
+        n = len(Q)
+        if n == 0:
+            return []
+        pre: list[tuple[list[str], dict[str, float]]] = []
+        T = np.tile(np.eye(4), (n, 1, 1))
+        C = np.asarray(C, dtype=float).reshape(-1, 2)
+        R = np.asarray(R, dtype=float)
+        for k in range(n):
+            failed: list[str] = []
+            margins: dict[str, float] = {}
+            if self._limits(Q[k], failed, margins):
+                T[k] = self.camera_pose(Q[k])
+            pre.append((failed, margins))
+        inside, poly = _project_disc(T, C, R, self.cam)
+        out = []
+        for k in range(n):
+            failed, margins = pre[k]
+            if "finite" in failed:
+                out.append(_Verdict(tuple(failed), margins, "non-finite joint value"))
+            else:
+                out.append(self.nsv_verdict(T[k], C[k], float(R[k]), bool(inside[k]),
+                                            float(poly[k]), failed, margins, dense_ring))
+        return out
+
     def nsv_verdict(self, T: np.ndarray, c: np.ndarray, r: float, poly_inside: bool,
                     poly_ratio: float, failed: list[str], margins: dict[str, float],
                     dense_ring: int = 0) -> _Verdict:
@@ -615,6 +830,24 @@ class _Checker:
         return _Verdict(tuple(failed), margins, detail)
 
 
+def _cold_distances(gd: pin.GeometryData) -> pin.GeometryData:
+    """``gd`` with every distance request starting from coal's default GJK guess (no warm
+    start from the previous query), changed in place."""
+    import warnings
+
+    import coal
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for req in gd.distanceRequests:
+            try:
+                req.enable_cached_gjk_guess = False
+                req.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+            except AttributeError:  # pragma: no cover - other coal versions
+                pass
+    return gd
+
+
 def _project_disc(T: np.ndarray, C: np.ndarray, r: np.ndarray,
                   cam: Any) -> tuple[np.ndarray, np.ndarray]:
     """Project 128 boundary points of each disc through the pinhole camera.
@@ -653,6 +886,113 @@ def _project_disc(T: np.ndarray, C: np.ndarray, r: np.ndarray,
 # --------------------------------------------------------------- witness re-check
 
 
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_measure(args: tuple[str, tuple[np.ndarray, ...], dict[str, Any]]) -> Any:
+    what, arrays, kw = args
+    return _WORKER["ck"].measure(what, *arrays, **kw)
+
+
+def default_workers() -> int:
+    """Worker processes for the collision and distance queries: the CPUs this process may
+    run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class _Runner:
+    """Runs :meth:`_Checker.measure` over chunks of configurations, in ``workers`` forked
+    processes (each with a copy of the checker: Pinocchio's queries hold the GIL) or, with
+    one worker, no ``fork`` or a small batch, in this process. Same numbers either way
+    (every query is independent of the previous one)."""
+
+    def __init__(self, ck: _Checker, workers: int) -> None:
+        import multiprocessing as mp
+
+        self.ck = ck
+        self.workers = int(workers)
+        self.pool = None
+        self.ctx = (mp.get_context("fork") if "fork" in mp.get_all_start_methods()
+                    else None)
+
+    def run(self, what: str, arrays: np.ndarray | tuple[np.ndarray, ...], phase: str,
+            progress: ProgressFn | None, **kw: Any) -> Any:
+        """``ck.measure(what, *arrays, **kw)`` in chunks along the first axis of the arrays
+        (each of length n), reporting ``progress(phase, done, n)``: an array, or a list
+        of verdicts for ``epmc`` / ``nsv``."""
+        arrays = arrays if isinstance(arrays, tuple) else (arrays,)
+        n = len(arrays[0])
+        if progress is not None:
+            progress(phase, 0, n)
+        if n == 0:
+            out0 = self.ck.measure(what, *arrays, **kw)
+            if progress is not None:
+                progress(phase, 0, 0)
+            return out0
+        par = self.workers > 1 and self.ctx is not None and n >= 2 * self.workers
+        size = max(1, min(1024, -(-n // (max(self.workers, 1) * 16))))
+        jobs = [(what, tuple(a[s:s + size] for a in arrays), kw) for s in range(0, n, size)]
+        if par:
+            if self.pool is None:
+                _WORKER["ck"] = self.ck
+                self.pool = self.ctx.Pool(self.workers)
+            results = self.pool.imap(_worker_measure, jobs)
+        else:
+            results = (self.ck.measure(w, *a, **k) for w, a, k in jobs)
+        out: list[Any] = []
+        done = 0
+        for r in results:
+            out.append(r)
+            done += len(r)
+            if progress is not None:
+                progress(phase, done, n)
+        if isinstance(out[0], list):
+            return [v for part in out for v in part]
+        return np.concatenate(out)
+
+    def map(self, fn: Callable[[Any], Any], jobs: list, phase: str,
+            progress: ProgressFn | None) -> list:
+        """``[fn(j) for j in jobs]`` (``fn`` module-level, reading the checker from
+        ``_WORKER["ck"]``), one job at a time per worker, in order, with progress."""
+        n = len(jobs)
+        if progress is not None:
+            progress(phase, 0, n)
+        _WORKER["ck"] = self.ck
+        if self.workers > 1 and self.ctx is not None and n >= 2:
+            if self.pool is None:
+                self.pool = self.ctx.Pool(self.workers)
+            results = self.pool.imap(fn, jobs)
+        else:
+            results = (fn(j) for j in jobs)
+        out = []
+        for r in results:
+            out.append(r)
+            if progress is not None:
+                progress(phase, len(out), n)
+        return out
+
+    def close(self) -> None:
+        """Stop the worker processes."""
+        if self.pool is not None:
+            self.pool.close()
+            self.pool.join()
+            self.pool = None
+        _WORKER.pop("ck", None)
+
+
+def _distance_count(samples: Any) -> int | None:
+    """``distance_samples`` checked: None (all) or an integer >= 0."""
+    if samples is None or samples == "all":
+        return None
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        raise InputError(f"distance_samples must be an integer >= 0 or 'all', got "
+                         f"{samples!r}")
+    return int(samples)
+
+
 def _update_worst(stats: MapWitnessStats, margins: dict[str, float], cell: tuple[int, ...],
                   larger_is_worse: tuple[str, ...] = ("xcheck_area_rel",)) -> None:
     for k, v in margins.items():
@@ -678,7 +1018,9 @@ def _record(stats: MapWitnessStats, name: str, cell: tuple[int, ...], target: tu
 
 
 def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
-                      collisions: bool | None = None) -> WitnessReport:
+                      collisions: bool | None = None, distance_samples: int | None = None,
+                      seed: int = 0, hulls: bool = True, workers: int | None = None,
+                      progress: ProgressFn | None = None) -> WitnessReport:
     """Re-check every stored witness of both maps with Pinocchio FK (see module docstring).
 
     Args:
@@ -689,6 +1031,19 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
         collisions: re-check collisions; ``None`` (default) means "when the map says
             ``collision_checked``" (a map built without collision checking makes no
             collision claim).
+        distance_samples: witnesses per map whose coal signed distance is measured (the
+            second opinion on collisions, the clearance distribution and the
+            ``min_clearance`` check), drawn at random; None or ``"all"`` (default): every
+            witness; 0: none. Every witness gets the collision query regardless.
+        seed: seed of that sample.
+        hulls: measure the signed distance on the convex hulls of the meshes first (see
+            the module docstring: same values, far fewer mesh queries).
+        workers: processes for the collision and distance queries (default: the CPUs
+            available, :func:`default_workers`; 1: this process only).
+        progress: ``progress(phase, done, total)``, called as the work of each phase
+            advances (phases: ``"R_m constraints"``, ``"R_o constraints"``,
+            ``"R_m collisions"``, ``"R_o collisions"``, ``"R_m distances"``,
+            ``"R_o distances"``).
 
     Returns:
         A :class:`WitnessReport`; ``report.ok`` is False when any witness fails.
@@ -697,6 +1052,10 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
         ReachmapError: the map's texts do not define a usable robot, or its joints do not
             match the URDF (then no witness can be checked).
     """
+    n_dist = _distance_count(distance_samples)
+    n_workers = default_workers() if workers is None else int(workers)
+    if n_workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers!r}")
     t0 = time.perf_counter()
     ck = _Checker(m, tol)
     prov = _provenance(m, ck)
@@ -705,60 +1064,93 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
     sm, so = MapWitnessStats("R_m"), MapWitnessStats("R_o")
     verdicts: dict[tuple[str, tuple[int, ...]], _Verdict] = {}
 
-    cells_m = [tuple(int(v) for v in c) for c in np.argwhere(mm.feasible)]
-    for cell in cells_m:
-        i, j = cell
-        verdicts[("R_m", cell)] = ck.check_epmc(mm.q[i, j], (mm.x[i], mm.y[j]))
-    cells_o = [tuple(int(v) for v in c) for c in np.argwhere(om.feasible)]
-    chunk = 4096
-    for s0 in range(0, len(cells_o), chunk):
-        part = cells_o[s0:s0 + chunk]
-        pre: list[tuple[list[str], dict[str, float]]] = []
-        T = np.tile(np.eye(4), (len(part), 1, 1))
-        C = np.array([(om.x[i], om.y[j]) for _, i, j in part], dtype=float).reshape(-1, 2)
-        R = np.array([om.r[k] for k, _, _ in part], dtype=float)
-        for n, (k, i, j) in enumerate(part):
-            failed: list[str] = []
-            margins: dict[str, float] = {}
-            if ck._limits(om.q[k, i, j], failed, margins):
-                T[n] = ck.camera_pose(om.q[k, i, j])
-            pre.append((failed, margins))
-        inside, poly = _project_disc(T, C, R, ck.cam)
-        for n, cell in enumerate(part):
-            failed, margins = pre[n]
-            if "finite" in failed:
-                v = _Verdict(tuple(failed), margins, "non-finite joint value")
-            else:
-                v = ck.nsv_verdict(T[n], C[n], float(R[n]), bool(inside[n]), float(poly[n]),
-                                   failed, margins, dense_ring)
+    def tick(phase: str, done: int, total: int) -> None:
+        if progress is not None:
+            progress(phase, done, total)
+
+    min_clear = float(getattr(ck.task, "min_clearance", 0.0) or 0.0)
+    dist_info: dict[str, Any] = {"samples": n_dist, "seed": int(seed), "hulls": bool(hulls),
+                                 "workers": n_workers, "exact_pairs": 0, "seconds": 0.0,
+                                 "min_clearance": min_clear}
+    if do_coll:
+        import coal
+
+        dist_info["meshes"] = sum(isinstance(o.geometry, coal.BVHModelBase)
+                                  for o in ck.robot.geom.geometryObjects)
+        if hulls:  # before the worker processes start: they inherit the hulls
+            dist_info.update({k: v for k, v in ck.hull_model().items()})
+    runner = _Runner(ck, n_workers)
+    try:
+        cells_m = [tuple(int(v) for v in c) for c in np.argwhere(mm.feasible)]
+        ci = np.array(cells_m, dtype=np.int64).reshape(-1, 2)
+        XY = np.column_stack([mm.x[ci[:, 0]], mm.y[ci[:, 1]]])
+        vs = runner.run("epmc", (mm.q[ci[:, 0], ci[:, 1]], XY), "R_m constraints", progress)
+        for cell, v in zip(cells_m, vs, strict=True):
+            verdicts[("R_m", cell)] = v
+        cells_o = [tuple(int(v) for v in c) for c in np.argwhere(om.feasible)]
+        co = np.array(cells_o, dtype=np.int64).reshape(-1, 3)
+        C = np.column_stack([om.x[co[:, 1]], om.y[co[:, 2]]])
+        vs = runner.run("nsv", (om.q[co[:, 0], co[:, 1], co[:, 2]], C, om.r[co[:, 0]]),
+                        "R_o constraints", progress, dense_ring=int(dense_ring))
+        for cell, v in zip(cells_o, vs, strict=True):
             if v.margins.get("occluded_dense", 0.0) > 0.5:
                 so.occluded_dense += 1
             verdicts[("R_o", cell)] = v
-
-    if do_coll:
-        for name, cells, q in (("R_m", cells_m, mm.q), ("R_o", cells_o, om.q)):
-            if not cells:
-                continue
-            Q = np.array([q[c] for c in cells])
-            fin = np.all(np.isfinite(Q), axis=1)
-            col = np.zeros(len(cells), dtype=bool)
-            dist = np.full(len(cells), np.inf)
-            if fin.any():
-                col[fin] = ck.collides(Q[fin])
-                dist[fin] = ck.clearance(Q[fin])
-            for c, hit, d in zip(cells, col, dist, strict=True):
-                v = verdicts[(name, c)]
-                if np.isfinite(d):
-                    v.margins["clearance"] = float(d)
-                if hit or d < -_PENETRATION_TOL:
-                    qp = ck.q_pin.copy()
-                    qp[ck.idx] = q[c]
-                    pairs = ck.robot.colliding_pairs(qp)[:2]
-                    what = ("in collision (coal)" if hit else
-                            f"penetration {-d * 1e3:.3g} mm (coal distance)") + ": " + (
-                        ", ".join("/".join(p) for p in pairs) or "?")
-                    verdicts[(name, c)] = _Verdict(v.failed + ("collision",), v.margins,
+        if do_coll:
+            rng = np.random.default_rng(seed)
+            plan = []
+            for name, cells, q in (("R_m", cells_m, mm.q), ("R_o", cells_o, om.q)):
+                Q = np.array([q[c] for c in cells]).reshape(len(cells), len(ck.idx))
+                fin = np.flatnonzero(np.all(np.isfinite(Q), axis=1))
+                take = fin if n_dist is None or n_dist >= len(fin) else np.sort(
+                    rng.choice(fin, size=n_dist, replace=False))
+                plan.append((name, cells, q, Q, fin, take))
+            for name, cells, q, Q, fin, take in plan:
+                col = np.zeros(len(cells), dtype=bool)
+                col[fin] = runner.run("collides", Q[fin], f"{name} collisions", progress)
+                stats = sm if name == "R_m" else so
+                stats.distance_candidates = len(fin)
+                stats.distance_measured = len(take)
+                dist = np.full(len(cells), np.nan)
+                t = time.perf_counter()
+                if hulls:
+                    r = runner.run("clearance_hulls", Q[take], f"{name} distances", progress)
+                    dist[take] = r[:, 0]
+                    dist_info["exact_pairs"] += int(r[:, 1].sum())
+                else:
+                    dist[take] = runner.run("clearance", Q[take], f"{name} distances",
+                                            progress)
+                dist_info["seconds"] += time.perf_counter() - t
+                stats.clearance = clearance_summary(dist[take])
+                for c, hit, d in zip(cells, col, dist, strict=True):
+                    v = verdicts[(name, c)]
+                    measured = bool(np.isfinite(d))
+                    if measured:
+                        v.margins["clearance"] = float(d)
+                    low = measured and min_clear > 0 and d < min_clear
+                    stats.below_min_clearance += int(low)
+                    pen = measured and d < -_PENETRATION_TOL
+                    if not (hit or pen or low):
+                        continue
+                    added: tuple[str, ...] = ()
+                    notes = []
+                    if hit or pen:
+                        qp = ck.q_pin.copy()
+                        qp[ck.idx] = q[c]
+                        pairs = ck.robot.colliding_pairs(qp)[:2]
+                        notes.append(("in collision (coal)" if hit else
+                                      f"penetration {-d * 1e3:.3g} mm (coal distance)")
+                                     + ": " + (", ".join("/".join(p) for p in pairs) or "?"))
+                        added += ("collision",)
+                    if low:
+                        notes.append(f"clearance {d * 1e3:.3g} mm < min_clearance "
+                                     f"{min_clear * 1e3:.3g} mm")
+                        added += ("min_clearance",)
+                    what = "; ".join(notes)
+                    verdicts[(name, c)] = _Verdict(v.failed + added, v.margins,
                                                    f"{v.detail}, {what}" if v.detail else what)
+    finally:
+        runner.close()
 
     for (name, cell), v in verdicts.items():
         stats = sm if name == "R_m" else so
@@ -772,7 +1164,7 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
         if "pointing" in stats.worst:
             stats.worst["pointing"]["units"] = "deg"
     return WitnessReport(m.robot, m.robot_sha256, do_coll, sm, so, prov,
-                         time.perf_counter() - t0, int(dense_ring))
+                         time.perf_counter() - t0, int(dense_ring), dist_info)
 
 
 def _provenance(m: ReachMap, ck: _Checker) -> list[str]:
@@ -1033,46 +1425,72 @@ def _spread(rng: np.random.Generator, per_layer: list[np.ndarray], n: int) -> li
     return out
 
 
+def _search_one(ck: _Checker, which: str, xy: tuple[float, float], r: float,
+                seeds: np.ndarray, rng_seed: tuple[int, ...], collisions: bool,
+                restarts: int) -> np.ndarray | None:
+    """The independent search of one cell, with its own random stream ``rng_seed`` (so
+    that the answer does not depend on the other cells or on the worker that runs it)."""
+    srch = _Searcher(ck, collisions, np.random.default_rng(list(rng_seed)), restarts)
+    if which == "R_m":
+        return srch.search_epmc(xy, seeds)
+    return srch.search_nsv(xy, r, seeds)
+
+
+def _worker_search(args: tuple) -> np.ndarray | None:
+    return _search_one(_WORKER["ck"], *args)
+
+
 def _run_search(m: ReachMap, ck: _Checker, cells_m: np.ndarray, cells_o: np.ndarray,
                 candidates: tuple[int, int], samples: int, seed: int, restarts: int,
-                collisions: bool, rng: np.random.Generator,
-                seeds_of=None) -> FNReport:
+                collisions: bool, stream: int, seeds_of=None,
+                progress: ProgressFn | None = None, label: str = "search",
+                workers: int | None = None) -> FNReport:
+    """Search the given cells, each with the random stream (seed, stream, map, index),
+    in ``workers`` processes (default :func:`default_workers`); the same answers for any
+    number of workers."""
     t0 = time.perf_counter()
-    srch = _Searcher(ck, collisions, rng, restarts)
     seeds_of = seeds_of or (lambda which, cell: _seeds_for(m, which, cell))
     mm, om = m.manipulation, m.observation
-    rm = FNMapResult("R_m", candidates=candidates[0])
-    t = time.perf_counter()
-    for i, j in cells_m:
-        cell = (int(i), int(j))
-        q = srch.search_epmc((mm.x[i], mm.y[j]), seeds_of("R_m", cell))
-        rm.sampled += 1
-        rm.sampled_cells.append(cell)
-        if q is not None:
-            rm.found += 1
-            rm.found_cells.append(cell)
-    rm.seconds = time.perf_counter() - t
-    ro = FNMapResult("R_o", candidates=candidates[1])
-    ro.per_layer = {f"{r:.3f}": [0, 0] for r in om.r}
-    t = time.perf_counter()
-    for k, i, j in cells_o:
-        cell = (int(k), int(i), int(j))
-        q = srch.search_nsv((om.x[i], om.y[j]), float(om.r[k]), seeds_of("R_o", cell))
-        key = f"{om.r[k]:.3f}"
-        ro.sampled += 1
-        ro.sampled_cells.append(cell)
-        ro.per_layer[key][0] += 1
-        if q is not None:
-            ro.found += 1
-            ro.per_layer[key][1] += 1
-            ro.found_cells.append(cell)
-    ro.seconds = time.perf_counter() - t
+    runner = _Runner(ck, default_workers() if workers is None else int(workers))
+    try:
+        rm = FNMapResult("R_m", candidates=candidates[0])
+        t = time.perf_counter()
+        cm = [(int(i), int(j)) for i, j in cells_m]
+        jobs = [("R_m", (float(mm.x[i]), float(mm.y[j])), 0.0, seeds_of("R_m", (i, j)),
+                 (int(seed), int(stream), 0, n), collisions, restarts)
+                for n, (i, j) in enumerate(cm)]
+        for cell, q in zip(cm, runner.map(_worker_search, jobs, f"{label} R_m", progress),
+                           strict=True):
+            rm.sampled += 1
+            rm.sampled_cells.append(cell)
+            if q is not None:
+                rm.found += 1
+                rm.found_cells.append(cell)
+        rm.seconds = time.perf_counter() - t
+        ro = FNMapResult("R_o", candidates=candidates[1])
+        ro.per_layer = {f"{r:.3f}": [0, 0] for r in om.r}
+        t = time.perf_counter()
+        co = [(int(k), int(i), int(j)) for k, i, j in cells_o]
+        jobs = [("R_o", (float(om.x[i]), float(om.y[j])), float(om.r[k]),
+                 seeds_of("R_o", (k, i, j)), (int(seed), int(stream), 1, n), collisions,
+                 restarts) for n, (k, i, j) in enumerate(co)]
+        for cell, q in zip(co, runner.map(_worker_search, jobs, f"{label} R_o", progress),
+                           strict=True):
+            key = f"{om.r[cell[0]]:.3f}"
+            ro.sampled += 1
+            ro.sampled_cells.append(cell)
+            ro.per_layer[key][0] += 1
+            if q is not None:
+                ro.found += 1
+                ro.per_layer[key][1] += 1
+                ro.found_cells.append(cell)
+        ro.seconds = time.perf_counter() - t
+    finally:
+        runner.close()
     return FNReport(rm, ro, samples, seed, restarts, _METHOD, time.perf_counter() - t0)
 
 
 def _check_counts(samples: int, restarts: int) -> None:
-    from reachmap.errors import InputError
-
     for name, v, lo in (("samples", samples, 0), ("restarts", restarts, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise InputError(f"{name} must be an integer >= {lo}, got {v!r}")
@@ -1080,7 +1498,9 @@ def _check_counts(samples: int, restarts: int) -> None:
 
 def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
                              restarts: int = 16, *, collisions: bool | None = None,
-                             _checker: _Checker | None = None) -> FNReport:
+                             _checker: _Checker | None = None,
+                             progress: ProgressFn | None = None,
+                             workers: int | None = None) -> FNReport:
     """Estimate the false-negative rate of both maps by an independent IK search.
 
     Samples ``samples`` infeasible cells with a feasible 8-neighbour from each map (for
@@ -1099,6 +1519,11 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
         seed: random seed of the cell sample and the starts.
         restarts: starts per cell (>= 1).
         collisions: check collisions (default: as the map's ``collision_checked``).
+        progress: ``progress(phase, done, total)`` per searched cell (phases
+            ``"false negatives R_m"``, ``"false negatives R_o"``).
+        workers: processes searching cells (default: the CPUs available); every cell
+            has its own random stream (seed, map, index in the sample), so the answer
+            does not depend on this.
 
     Returns:
         :class:`FNReport`.
@@ -1108,7 +1533,8 @@ def estimate_false_negatives(m: ReachMap, samples: int = 200, seed: int = 0,
     rng = np.random.default_rng(seed)
     coll = m.collision_checked if collisions is None else bool(collisions)
     cm, co, candidates = border_sample(m, samples, rng)
-    return _run_search(m, ck, cm, co, candidates, samples, seed, restarts, coll, rng)
+    return _run_search(m, ck, cm, co, candidates, samples, seed, restarts, coll, 0,
+                       progress=progress, label="false negatives", workers=workers)
 
 
 def border_sample(m: ReachMap, samples: int, rng: np.random.Generator
@@ -1209,7 +1635,9 @@ def cross_check_border(m: ReachMap, other: ReachMap, *, collisions: bool | None 
 
 def estimate_search_power(m: ReachMap, samples: int = 100, seed: int = 0,
                           restarts: int = 16, *, collisions: bool | None = None,
-                          _checker: _Checker | None = None) -> FNReport:
+                          _checker: _Checker | None = None,
+                          progress: ProgressFn | None = None,
+                          workers: int | None = None) -> FNReport:
     """Measure how often the independent search recovers *known* feasible border cells.
 
     Samples feasible cells with an infeasible 8-neighbour (the cells most like the false
@@ -1242,13 +1670,12 @@ def estimate_search_power(m: ReachMap, samples: int = 100, seed: int = 0,
         return np.array(s, dtype=float).reshape(-1, om.q.shape[-1])
 
     return _run_search(m, ck, cm, co, (len(bm), sum(len(c) for c in layers)), samples, seed,
-                       restarts, coll, rng, seeds_of=seeds_of)
+                       restarts, coll, 1, seeds_of=seeds_of, progress=progress,
+                       label="search power", workers=workers)
 
 
 def _cell_array(cells: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """``cells`` as an (n, len(shape)) int64 array of indices inside ``shape``."""
-    from reachmap.errors import InputError
-
     d = len(shape)
     try:
         a = np.asarray(cells, dtype=float)
@@ -1271,7 +1698,7 @@ def _cell_array(cells: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 def search_cells(m: ReachMap, cells_m: Sequence, cells_o: Sequence, restarts: int = 16,
                  seed: int = 0, *, collisions: bool | None = None,
-                 _checker: _Checker | None = None) -> FNReport:
+                 _checker: _Checker | None = None, workers: int | None = None) -> FNReport:
     """Run the independent search of :func:`estimate_false_negatives` on given cells.
 
     Given the cells another build solved and ``m`` lacks
@@ -1298,7 +1725,7 @@ def search_cells(m: ReachMap, cells_m: Sequence, cells_o: Sequence, restarts: in
     ck = _checker or _Checker(m)
     coll = m.collision_checked if collisions is None else bool(collisions)
     return _run_search(m, ck, cm, co, (len(cm), len(co)), max(len(cm), len(co)), seed,
-                       restarts, coll, np.random.default_rng(seed))
+                       restarts, coll, 2, workers=workers)
 
 
 def find_witness(m: ReachMap, which: str, cell: Sequence[int], restarts: int = 16,

@@ -3,7 +3,8 @@
 several builds.
 
 Public names: :class:`BuildConfig` and its records, :func:`build_maps`,
-:data:`DEFAULT_PIPELINE` with :class:`Stage`, :class:`Pass` and the passes, and
+:data:`DEFAULT_PIPELINE` with :class:`Stage`, :class:`Pass` and the passes,
+:func:`build_map_file` (a build saved to a file, checkpointed and atomic) and
 :func:`merge_maps`. The algorithm, pass by pass: ``docs/algorithm.md``.
 """
 
@@ -17,6 +18,7 @@ from reachmap.builder._config import (
     ObsConfig,
     TurnConfig,
 )
+from reachmap.builder._files import build_map_file, checkpoint_dir
 from reachmap.builder._passes import (
     Backward,
     Branch,
@@ -37,5 +39,5 @@ __all__ = [
     "DEFAULT_PIPELINE", "Backward", "BackwardConfig", "Branch", "BranchConfig",
     "BuildConfig", "Cascade", "CascadeConfig", "ContinuationConfig", "ManipConfig",
     "ManipForward", "Mirror", "ObsConfig", "ObsForward", "Pass", "Seeding", "Stage", "Step",
-    "Turn", "TurnConfig", "build_maps", "merge_maps",
+    "Turn", "TurnConfig", "build_map_file", "build_maps", "checkpoint_dir", "merge_maps",
 ]

@@ -69,9 +69,15 @@ class _Build:
         self.radii = self.cfg.grid.radii
         self.shape = (len(self.x), len(self.y))
         self.nq = self.robot.nq
-        self.lo, self.hi = self.robot.chain.lower, self.robot.chain.upper
-        self.solvers = _Solvers(self.robot, self.cfg, self.x, self.y,
-                                self.samples.lead[: self.cfg.manip.closure_restarts])
+        # each map solves over the joints of its chain, the others held at their stow
+        # values (the same robot, and limits, when the camera is on the tool's chain)
+        self.robot_m = self.robot.for_map(MANIP)
+        self.robot_o = self.robot.for_map(OBS)
+        self.lim_m = (self.robot_m.chain.lower, self.robot_m.chain.upper)
+        self.lim_o = (self.robot_o.chain.lower, self.robot_o.chain.upper)
+        self.solvers = _Solvers(self.robot_m, self.cfg, self.x, self.y,
+                                self.samples.lead_m[: self.cfg.manip.closure_restarts],
+                                self.robot_o)
         if not self.obs:
             self.obs = [None] * len(self.radii)
 
@@ -95,8 +101,8 @@ class _Build:
         c, s, sv = self.cfg, self.samples, self.solvers
         fl = _Flood(self.shape, self.nq, sv.manip, self.collide, c.continuation.max_seeds,
                     _SampleSeeds(s.P, s.Qm, self.x, self.y, c.manip.sample_seeds,
-                                 s.restarts[: c.manip.restarts]),
-                    (self.lo, self.hi), c.manip.closure_perturb, c.manip.closure_sigma,
+                                 s.restarts_m[: c.manip.restarts]),
+                    self.lim_m, c.manip.closure_perturb, c.manip.closure_sigma,
                     c.continuation.collision_retries, distinct=c.continuation.seed_distinct,
                     clear=sv.manip_clear(), clear_seeds=c.manip.clear_seeds)
         return _Open(fl, (sv.manip_strong, sv.pool_m), sv.manip_mirror)
@@ -109,14 +115,14 @@ class _Build:
         o = c.obs
         r = float(self.radii[k])
         extra = (_SampleSeeds(s.G, s.Qo, self.x, self.y, o.sample_seeds,
-                              s.restarts[: o.restarts]) if k == 0 else
+                              s.restarts_o[: o.restarts]) if k == 0 else
                  _SampleSeeds(s.G, s.Qo, self.x, self.y, o.sample_seeds_next,
-                              s.restarts[: o.restarts_next]))
+                              s.restarts_o[: o.restarts_next]))
         fl = _Flood(self.shape, self.nq, sv.view_frontier(r), self.collide,
-                    c.continuation.max_seeds, extra, (self.lo, self.hi), o.closure_perturb,
+                    c.continuation.max_seeds, extra, self.lim_o, o.closure_perturb,
                     o.closure_sigma, c.continuation.collision_retries,
                     **sv.view_retry_options(r, o.closure_iters))
-        return _Open(fl, (sv.view_strong(r), s.lead[: o.closure_restarts]))
+        return _Open(fl, (sv.view_strong(r), s.lead_o[: o.closure_restarts]))
 
     def open_continuation(self, which: str, k: int) -> _Open:
         """A flood that continues the finished layer k (the passes after the forward ones):
@@ -125,14 +131,14 @@ class _Build:
         c, sv = self.cfg, self.solvers
         if which == MANIP:
             fl = _Flood(self.shape, self.nq, sv.manip_strong, self.collide,
-                        c.continuation.max_seeds, limits=(self.lo, self.hi),
+                        c.continuation.max_seeds, limits=self.lim_m,
                         collision_retries=c.continuation.collision_retries,
                         distinct=c.continuation.seed_distinct)
             mirror = sv.manip_mirror
         else:
             r = float(self.radii[k])
             fl = _Flood(self.shape, self.nq, sv.view_continuation(r), self.collide,
-                        c.continuation.max_seeds, limits=(self.lo, self.hi),
+                        c.continuation.max_seeds, limits=self.lim_o,
                         collision_retries=c.continuation.collision_retries,
                         **sv.view_retry_options(r, c.obs.view_iters))
             mirror = None

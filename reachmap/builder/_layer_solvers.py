@@ -35,8 +35,11 @@ class _Solvers:
     """The solvers of one build's layers, on the grid with cell centres ``x``, ``y`` [m]."""
 
     def __init__(self, robot: RobotModel, cfg: BuildConfig, x: np.ndarray, y: np.ndarray,
-                 pool_m: np.ndarray) -> None:
+                 pool_m: np.ndarray, robot_o: RobotModel | None = None) -> None:
+        # robot: as R_m solves it (joints off the tool's chain held at their stow values,
+        # RobotModel.for_map); robot_o: as R_o solves it (default: the same)
         self.robot, self.cfg, self.x, self.y = robot, cfg, x, y
+        self.robot_o = robot if robot_o is None else robot_o
         self.pool_m = pool_m  # (k, nq) the R_m closures' restart pool
         self.roll = tool_roll_joints(robot)
         task = robot.config.task
@@ -150,7 +153,7 @@ class _Solvers:
         """NSV batch solver for the cells (m, 2) of the layer of radius r [m] (stops each
         solve at quality ``good``, default ``obs.view_good``; 0: at the first valid view)."""
         good = self.cfg.obs.view_good if good is None else good
-        robot, ring = self.robot, self.cfg.obs.occlusion_ring
+        robot, ring = self.robot_o, self.cfg.obs.occlusion_ring
 
         def solve(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
             return solve_view_batch(robot, self.troi(cells, r), seeds, max_iter=iters,
@@ -189,7 +192,7 @@ class _Solvers:
         """How near a failed NSV solve ended to valid: the min of its normalised margins
         where that is in [-obs.miss_window, 0), else -inf (a view that holds NSV but is
         hidden by the body, or one far off, is seldom a short jump from a valid one)."""
-        delta, w = self.robot.config.task.delta, self.cfg.obs.miss_window
+        delta, w = self.robot_o.config.task.delta, self.cfg.obs.miss_window
 
         def score(cells: np.ndarray, res: IKResult) -> np.ndarray:
             with np.errstate(invalid="ignore"):
@@ -207,7 +210,7 @@ class _Solvers:
         clear = None
         if o.clear_iters > 0:
             def clear(cells: np.ndarray, seeds: np.ndarray) -> IKResult:
-                return solve_view_clear_batch(self.robot, self.troi(cells, r), seeds,
+                return solve_view_clear_batch(self.robot_o, self.troi(cells, r), seeds,
                                               iters=o.clear_iters, n_ring=o.occlusion_ring)
 
         return dict(distinct=self.cfg.continuation.seed_distinct, clear=clear,

@@ -208,7 +208,7 @@ class Turn(Pass):
         if len(turns) and t.seeds > 0:
             cells = w.flood.border()
             base = w.flood.neighbour_seeds(cells)[:, : t.seeds]
-            yield Seeding(cells, _turn_seeds(base, turns, t.joint, b.lo, b.hi), None,
+            yield Seeding(cells, _turn_seeds(base, turns, t.joint, *b.lim_o), None,
                           b.cfg.continuation.collision_retries)
 
 

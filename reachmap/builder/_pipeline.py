@@ -41,9 +41,11 @@ from reachmap.builder._passes import (
     radii_up,
 )
 from reachmap.builder._sampling import _grid_axes, _sample_forward
+from reachmap.builder._warmup import Warmup, start_warmup
 from reachmap.builder.progress import ProgressFn, _Reporter
 from reachmap.errors import ConfigError
 from reachmap.maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
+from reachmap.model.clearance import clearance_summary
 from reachmap.model.robot import RobotModel
 from reachmap.model.symmetry import mirror_index, mirror_signs
 from reachmap.runtime import configure
@@ -89,10 +91,12 @@ def _count(b: _Build, which: str) -> int:
     return sum(int(lay.feasible.sum()) for lay in lays if lay is not None)
 
 
-def _run_stage(b: _Build, stage: Stage, ck: _Checkpoints, rep: _Reporter) -> dict[str, Any]:
+def _run_stage(b: _Build, stage: Stage, ck: _Checkpoints, rep: _Reporter,
+               warm: Warmup | None = None) -> dict[str, Any]:
     """Run one stage on every layer of its order: each layer from its checkpoint if there
     is one, else opened (empty or continued), worked on by each enabled pass in turn and
-    checkpointed; then each pass's ``finish``. Returns the stage's statistics."""
+    checkpointed; then each pass's ``finish``. Returns the stage's statistics. An R_o
+    stage first waits for ``warm`` (the R_o kernels compiling in a second process)."""
     b.before[stage.name] = list(b.obs)
     passes = [p for p in stage.passes if p.enabled(b)]
     stats: dict[str, Any] = {"stage": stage.name, "passes": [p.name for p in passes],
@@ -110,6 +114,9 @@ def _run_stage(b: _Build, stage: Stage, ck: _Checkpoints, rep: _Reporter) -> dic
         before = None if stage.fresh else b.layer(stage.map, step.k)
 
         def compute(step: Step = step, label: str = label) -> _Layer:
+            if warm is not None and stage.map == OBS and warm.running:
+                rep.note(label, "waiting for the R_o kernels to compile")
+                warm.wait()
             t = time.perf_counter()
             if not stage.fresh:
                 w = b.open_continuation(stage.map, step.k)
@@ -139,13 +146,33 @@ def _run_stage(b: _Build, stage: Stage, ck: _Checkpoints, rep: _Reporter) -> dic
     return stats
 
 
-def _stage_steps(b: _Build, pipeline: Sequence[Stage]) -> list[float]:
+REFERENCE_SECONDS = 143.0
+"""Wall time [s] of the default build with every kernel cached, on a 2-core machine nearly
+alone (2026-12-21): converts compile seconds into the units of the stages' ``cost``."""
+
+REFERENCE_CELLS = 464 * 469
+"""Cells of a layer of the default build (its grid: 464 x 469)."""
+
+
+def _stage_steps(b: _Build, pipeline: Sequence[Stage],
+                 compile_s: dict[str, float] | None = None) -> list[float]:
     """The progress weights of a build: the sampling, then every layer of every enabled
-    stage, in the order they run."""
-    w = [SAMPLING_COST]
+    stage, in the order they run. ``compile_s``: seconds that numba will spend compiling
+    the kernel families before the sampling, the first R_m layer and the first R_o layer
+    (:meth:`Warmup.compile_seconds`), added to those weights in the stages' units (scaled
+    by the grid: a coarser grid has less work per layer, the same compile time)."""
+    c = compile_s or {}
+    per_s = sum(s.cost[0] + s.cost[1] * 10 for s in DEFAULT_PIPELINE) / REFERENCE_SECONDS
+    scale = per_s * REFERENCE_CELLS / max(1, b.shape[0] * b.shape[1])
+    w = [SAMPLING_COST + scale * c.get("sampling", 0.0)]
+    first = {MANIP: "manipulation", OBS: "observation"}
     for stage in pipeline:
         if stage.enabled(b):
-            w += [stage.cost[0 if j == 0 else 1] for j in range(len(stage.order(b)))]
+            n = len(stage.order(b))
+            w += [stage.cost[0 if j == 0 else 1] for j in range(n)]
+            family = first.pop(stage.map, None)
+            if family is not None and n > 0:
+                w[-n] += scale * c.get(family, 0.0)
     return w
 
 
@@ -194,9 +221,21 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     cfg = BuildConfig() if cfg is None else cfg
     _check_pipeline(pipeline)
     rep = _Reporter(progress)
+    warm = start_warmup()  # a second process compiles the R_o kernels if none are cached
+    try:
+        return _build_floods(robot, urdf_text, toml_text, robot_sha256, cfg, rep,
+                             checkpoint_dir, pipeline, warm)
+    finally:
+        warm.stop()
+
+
+def _build_floods(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+                  cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
+                  pipeline: Sequence[Stage], warm: Warmup) -> ReachMap:
+    """:func:`build_maps` after its checks: one flood, or ``cfg.floods`` merged."""
     if cfg.floods == 1:
         m = _build_one(robot, urdf_text, toml_text, robot_sha256, cfg, rep, checkpoint_dir,
-                       pipeline)
+                       pipeline, warm)
         rep.finish("maps", "done")
         return m
     from reachmap.builder.merge import merge_maps
@@ -217,7 +256,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         if checkpoint_dir is not None:
             ck = Path(checkpoint_dir) if f == 0 else Path(checkpoint_dir) / f"flood_{f}"
         parts.append(_build_one(robot, urdf_text, toml_text, robot_sha256, sub, rep, ck,
-                                pipeline))
+                                pipeline, warm))
     m = merge_maps(parts)
     m.config["build"] = cfg.to_dict()
     m.extra["seconds_total"] = time.perf_counter() - t0
@@ -228,7 +267,7 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
 
 def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
                cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
-               pipeline: Sequence[Stage]) -> ReachMap:
+               pipeline: Sequence[Stage], warm: Warmup | None = None) -> ReachMap:
     """One build (one flood) of both maps: :func:`build_maps` with ``cfg.floods`` = 1."""
     t_start = time.perf_counter()
     samples = _sample_forward(robot, cfg)
@@ -242,11 +281,35 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
             "y0": float(y[0]), "shape": list(b.shape), "reachmap_version": __version__,
             "pipeline": [s.describe() for s in pipeline]}
     ck = _Checkpoints(checkpoint_dir, meta, b.shape, b.nq)
-    rep.start(_stage_steps(b, pipeline))
+    rep.start(_stage_steps(b, pipeline, None if warm is None else warm.compile_seconds()))
     rep.done("forward sampling", f"{samples.n_free} collision-free samples")
-    stages = [_run_stage(b, stage, ck, rep) for stage in pipeline]
+    stages = [_run_stage(b, stage, ck, rep, warm) for stage in pipeline]
     return _assemble(b, urdf_text, toml_text, robot_sha256, stages, pipeline,
                      time.perf_counter() - t_start)
+
+
+CLEARANCE_SAMPLES = 2000
+"""Witnesses per map whose clearance the build measures (``extra["clearance"]``)."""
+
+def _clearance_sample(robot: RobotModel, W: np.ndarray, seed: int) -> dict[str, Any]:
+    """The clearance distribution (:func:`reachmap.model.clearance.clearance_summary`) of
+    up to :data:`CLEARANCE_SAMPLES` witnesses W (n, nq) drawn at random (``seed``), and
+    how many were drawn. Not measured (``n`` 0, ``"skipped"`` says why) when the collision
+    model has meshes: their distance queries take up to a second per witness, and
+    ``reachmap validate`` measures them on convex hulls first."""
+    if robot.has_meshes():
+        return {**clearance_summary([]), "drawn": 0, "of": int(len(W)),
+                "skipped": "mesh collision geometry: `reachmap validate` measures it"}
+    rng = np.random.default_rng(seed)
+    idx = rng.choice(len(W), size=min(len(W), CLEARANCE_SAMPLES), replace=False)
+    d = robot.clearance(W[np.sort(idx)])
+    return {**clearance_summary(d), "drawn": int(len(idx)), "of": int(len(W))}
+
+
+def _moving(robot: RobotModel, which: str) -> np.ndarray:
+    """bool (nq,): the joints map ``which`` solves over (:meth:`RobotModel.map_joints`)."""
+    names = set(robot.map_joints(which))
+    return np.array([n in names for n in robot.joint_names], dtype=bool)
 
 
 def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
@@ -297,13 +360,18 @@ def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
             "manipulation": "min(joint-limit margin, distance-band margin, 1 - angle/tol)",
             "observation": "min(joint-limit margin, coverage margin / r, (ratio-delta)/delta)",
         },
+        "clearance": {"manipulation": _clearance_sample(robot, qm[fm], cfg.seed),
+                      "observation": _clearance_sample(robot, qo[fo], cfg.seed + 1),
+                      "method": f"coal signed distance, least over the collision pairs, of "
+                                f"up to {CLEARANCE_SAMPLES} random witnesses per map [m]"},
     }
     return ReachMap(
         robot=robot.config.name, robot_sha256=robot_sha256, urdf_text=urdf_text,
         toml_text=toml_text, config=config, joint_names=robot.joint_names,
-        manipulation=ManipulationMap(x=x.copy(), y=y.copy(), feasible=fm, q=qm, quality=qualm),
+        manipulation=ManipulationMap(x=x.copy(), y=y.copy(), feasible=fm, q=qm, quality=qualm,
+                                     moving=_moving(robot, MANIP)),
         observation=ObservationMap(x=x.copy(), y=y.copy(), r=b.radii.copy(), feasible=fo,
-                                   q=qo, quality=qualo),
+                                   q=qo, quality=qualo, moving=_moving(robot, OBS)),
         collision_checked=cfg.collision,
         created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         reachmap_version=__version__, schema_version=SCHEMA_VERSION, extra=extra,

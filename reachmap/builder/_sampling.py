@@ -73,8 +73,10 @@ class _Samples:
     G: np.ndarray  # (b, 3) ground hits of the optical axis, disc seen well enough [m]
     Qo: np.ndarray  # (b, nq) their configurations [rad]
     Tk: np.ndarray  # (b, 4, 4) their camera poses in B
-    lead: np.ndarray  # (c, nq) the leading collision-free samples: the closures' pools
-    restarts: np.ndarray  # (d, nq) the first of them: random restarts of frontier cells
+    lead_m: np.ndarray  # (c, nq) the leading collision-free samples: the closures' pools
+    restarts_m: np.ndarray  # (d, nq) the first of them: random restarts of frontier cells
+    lead_o: np.ndarray  # (c', nq) and (d', nq): the same for R_o (the same arrays when
+    restarts_o: np.ndarray  # both maps solve over the same joints)
     n_free: int  # samples checked and collision-free
 
 
@@ -82,40 +84,86 @@ def _sample_forward(robot: RobotModel, cfg: BuildConfig) -> _Samples:
     """Draw ``cfg.n_samples`` configurations uniformly within the joint limits (random
     stream ``default_rng(cfg.seed)``) and keep the collision-free ones that hit the ground
     usefully: the flame axis within [0.5 eps_min, 1.5 eps_max] of the tip (R_m), the
-    optical axis from above, the smallest TROI seen at >= half the area ratio (R_o)."""
-    task, cam = robot.config.task, robot.config.camera
+    optical axis from above, the smallest TROI seen at >= half the area ratio (R_o).
+
+    When the camera is not on the tool's chain (:meth:`RobotModel.for_map`), each map's
+    samples hold the joints off its chain at their stow values (which moves neither its
+    frame nor its hits) and are checked for collisions so."""
     radii = cfg.grid.radii
     nq = robot.nq
     rng = np.random.default_rng(cfg.seed)
     lo, hi = robot.chain.lower, robot.chain.upper
     Q = rng.uniform(lo, hi, size=(cfg.n_samples, nq))
+    rm, ro = robot.for_map("manipulation"), robot.for_map("observation")
+    if rm is not robot or ro is not robot:
+        return _split_samples(robot, rm, ro, cfg, Q)
+    hit_m, P = _tool_hits(robot, Q)
+    use_o, G, Tc = _camera_hits(robot, Q, float(radii[0]))
+    n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
+    n_lead = max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
+    free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
+    lead = Q[np.nonzero(free)[0][:n_lead]]
+    restarts = lead[:n_restarts].copy()
+    return _Samples(P=P[free[hit_m]], Qm=Q[hit_m & free], G=G[free[use_o]],
+                    Qo=Q[use_o & free], Tk=Tc[use_o & free], lead_m=lead,
+                    restarts_m=restarts, lead_o=lead, restarts_o=restarts,
+                    n_free=int(free.sum()))
+
+
+def _tool_hits(robot: RobotModel, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Samples whose flame axis meets the ground near the EPMC band: mask (n,), points
+    (a, 3) [m]."""
+    task = robot.config.task
     Tt = fk_batch(robot.chain, robot.tool, Q)
     ax = Tt[:, :3, :3] @ robot.tool_axis
     tip = Tt[:, :3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -tip[:, 2] / ax[:, 2]
-    hit_m = (ax[:, 2] < 0) & (t >= 0.5 * task.eps_min) & (t <= 1.5 * task.eps_max)
-    P = tip[hit_m] + t[hit_m, None] * ax[hit_m]
+    hit = (ax[:, 2] < 0) & (t >= 0.5 * task.eps_min) & (t <= 1.5 * task.eps_max)
+    return hit, tip[hit] + t[hit, None] * ax[hit]
+
+
+def _camera_hits(robot: RobotModel, Q: np.ndarray, r: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples whose optical axis meets the ground from above, the disc of radius r [m]
+    there seen at >= half the area ratio: mask (n,), points (b, 3) [m], camera poses
+    (n, 4, 4)."""
+    task, cam = robot.config.task, robot.config.camera
     Tc = fk_batch(robot.chain, robot.camera, Q)
-    zc = Tc[:, :3, 2]
-    pc = Tc[:, :3, 3]
+    zc, pc = Tc[:, :3, 2], Tc[:, :3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         tc = -pc[:, 2] / zc[:, 2]
-    hit_o = (zc[:, 2] < -0.1) & (pc[:, 2] > 0)
-    G = pc[hit_o] + tc[hit_o, None] * zc[hit_o]
-    ratio = _ratio_batch(np.ascontiguousarray(Tc[hit_o]), np.ascontiguousarray(G[:, :2]),
-                         float(radii[0]), cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
+    hit = (zc[:, 2] < -0.1) & (pc[:, 2] > 0)
+    G = pc[hit] + tc[hit, None] * zc[hit]
+    ratio = _ratio_batch(np.ascontiguousarray(Tc[hit]), np.ascontiguousarray(G[:, :2]),
+                         float(r), cam.fx, cam.fy, cam.cx, cam.cy, float(cam.width),
                          float(cam.height))
-    keep_o = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
-    use_o = np.zeros(len(Q), dtype=bool)
-    use_o[np.nonzero(hit_o)[0][keep_o]] = True
+    keep = np.isfinite(ratio) & (ratio >= 0.5 * task.delta)
+    use = np.zeros(len(Q), dtype=bool)
+    use[np.nonzero(hit)[0][keep]] = True
+    return use, G[keep], Tc
+
+
+def _split_samples(robot: RobotModel, rm: RobotModel, ro: RobotModel, cfg: BuildConfig,
+                   Q: np.ndarray) -> _Samples:
+    """:func:`_sample_forward` for maps that solve over different joints: the samples Q
+    (n, nq) held at the stow values off each map's chain, hits and collisions per map."""
+    Qm = np.clip(Q, rm.chain.lower, rm.chain.upper)
+    Qo = np.clip(Q, ro.chain.lower, ro.chain.upper)
+    hit_m, P = _tool_hits(rm, Qm)
+    use_o, G, Tc = _camera_hits(ro, Qo, float(cfg.grid.radii[0]))
     n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
     n_lead = max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
-    free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
-    lead = Q[np.nonzero(free)[0][:n_lead]]
-    return _Samples(P=P[free[hit_m]], Qm=Q[hit_m & free], G=G[keep_o][free[use_o]],
-                    Qo=Q[use_o & free], Tk=Tc[use_o & free], lead=lead,
-                    restarts=lead[:n_restarts].copy(), n_free=int(free.sum()))
+    coll = robot.collides if cfg.collision else None
+    free_m = _free_samples(coll, Qm, hit_m, n_lead)
+    free_o = _free_samples(coll, Qo, use_o, n_lead)
+    lead_m = Qm[np.nonzero(free_m)[0][:n_lead]]
+    lead_o = Qo[np.nonzero(free_o)[0][:n_lead]]
+    return _Samples(P=P[free_m[hit_m]], Qm=Qm[hit_m & free_m], G=G[free_o[use_o]],
+                    Qo=Qo[use_o & free_o], Tk=Tc[use_o & free_o], lead_m=lead_m,
+                    restarts_m=lead_m[:n_restarts].copy(), lead_o=lead_o,
+                    restarts_o=lead_o[:n_restarts].copy(),
+                    n_free=int((free_m | free_o).sum()))
 
 
 def _grid_axes(robot: RobotModel, cfg: BuildConfig, s: _Samples, symmetric: bool

@@ -73,6 +73,9 @@ def merge_maps(maps: Sequence[ReachMap]) -> ReachMap:
                     f"{b.robot} {b.robot_sha256[:12]}...)")
         elif tuple(b.joint_names) != tuple(a.joint_names):
             what = "joints"
+        elif any(a.moving_joints(w) != b.moving_joints(w)
+                 for w in ("manipulation", "observation")):
+            what = "moving joints (the chains each map solves over)"
         elif b.collision_checked != a.collision_checked:
             what = "collision settings (one was built with --no-collision)"
         elif not np.array_equal(b.observation.r, a.observation.r):
@@ -94,6 +97,8 @@ def merge_maps(maps: Sequence[ReachMap]) -> ReachMap:
     return replace(
         a, config=copy.deepcopy(a.config), extra=extra,
         manipulation=ManipulationMap(x=a.manipulation.x.copy(), y=a.manipulation.y.copy(),
-                                     feasible=fm, q=qm, quality=sm),
+                                     feasible=fm, q=qm, quality=sm,
+                                     moving=a.manipulation.moving),
         observation=ObservationMap(x=a.observation.x.copy(), y=a.observation.y.copy(),
-                                   r=a.observation.r.copy(), feasible=fo, q=qo, quality=so))
+                                   r=a.observation.r.copy(), feasible=fo, q=qo, quality=so,
+                                   moving=a.observation.moving))

@@ -13,6 +13,7 @@ nor numba. :func:`reachmap.runtime.configure` runs once, after parsing, before t
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -20,7 +21,7 @@ from reachmap.cli._args import ReachmapParser, one_line
 from reachmap.errors import InfeasibleProblem, ReachmapError
 
 # the command modules, in the order of ``reachmap --help``
-COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot")
+COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot", "robot")
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
@@ -72,6 +73,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("reachmap: interrupted", file=sys.stderr)
         sys.unraisablehook = _quiet_llvmlite
         return 130
+    except BrokenPipeError:
+        # the reader went away (`reachmap plan ... | head`): no traceback; stdout is
+        # pointed at /dev/null so that Python's flush at exit does not fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

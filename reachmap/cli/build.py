@@ -9,7 +9,6 @@ imported by the commands that use them, and the options' defaults are read from
 from __future__ import annotations
 
 import argparse
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -27,7 +26,7 @@ from reachmap.cli._args import (
 from reachmap.errors import InputError
 
 
-def build_map_file(robot: str, out: Path, resolution: float | None = None,
+def build_command_map(robot: str, out: Path, resolution: float | None = None,
                    collision: bool = True, seed: int | None = None,
                    samples: int | None = None, r_min: float | None = None,
                    r_max: float | None = None, r_step: float | None = None,
@@ -45,10 +44,9 @@ def build_map_file(robot: str, out: Path, resolution: float | None = None,
         progress: show the build's progress bar.
         quiet: do not print the final "wrote ..." line.
     """
-    from reachmap.builder import BuildConfig, build_maps
+    from reachmap.builder import BuildConfig, build_map_file
     from reachmap.config import GridConfig
-    from reachmap.io.hdf5 import save_map
-    from reachmap.model.registry import load_robot, read_robot
+    from reachmap.model.registry import read_robot
 
     writable_target(out)
     resolution, r_min, r_max, r_step = (
@@ -59,21 +57,10 @@ def build_map_file(robot: str, out: Path, resolution: float | None = None,
         record_default(BuildConfig, k) if v is None else v
         for k, v in (("seed", seed), ("n_samples", samples), ("floods", floods)))
     src = read_robot(robot)
-    model = load_robot(src)
     cfg = BuildConfig(grid=GridConfig(resolution=resolution, r_min=r_min, r_max=r_max,
                                       r_step=r_step), collision=collision, seed=seed,
                       n_samples=samples, floods=floods)
-    ckpt = out.with_name(out.name + ".partial")
-    from reachmap.builder.progress import progress_bar
-
-    cb, close = progress_bar() if progress else (None, lambda: None)
-    try:
-        m = build_maps(model, src.urdf_text, src.toml_text, src.sha256, cfg, progress=cb,
-                       checkpoint_dir=ckpt)
-    finally:
-        close()
-    save_map(m, out)
-    shutil.rmtree(ckpt, ignore_errors=True)
+    m = build_map_file(src, out, cfg, progress=progress, overwrite=True)
     if not quiet:
         print(f"wrote {out} in {m.extra['seconds_total']:.1f} s")
     return m
@@ -89,7 +76,7 @@ def cmd_build(a: argparse.Namespace) -> int:
     out = Path(a.out) if a.out is not None else DEFAULT_MAP_DIR / f"{name}.h5"
     if a.out is not None and not a.out.strip():
         raise InputError("--out: empty path")
-    m = build_map_file(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
+    m = build_command_map(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
                        a.r_min, a.r_max, a.r_step, progress=not a.no_progress,
                        floods=a.floods)
     print_summary(m, out)
@@ -108,7 +95,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
         status(f"{path} not found: building the default {DEFAULT_ROBOT} maps (1 cm cells, "
                "r = 0.20..0.30 m; about 3 min on 2 cores with numba's cache warm, about "
                "6 min the first time, when numba compiles the kernels)", narrate=True)
-        build_map_file(DEFAULT_ROBOT, path, quiet=False)
+        build_command_map(DEFAULT_ROBOT, path, quiet=False)
     t = time.perf_counter()
     status(f"loading the map {path} ({path.stat().st_size / 1e6:.0f} MB) ...", narrate=True)
     m = load_map_file(str(path))

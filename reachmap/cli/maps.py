@@ -77,6 +77,9 @@ def _summary(m) -> dict:
         "collision_contacts": _contacts_on(m),
         "created_utc": m.created_utc, "reachmap_version": m.reachmap_version,
         "schema_version": m.schema_version, "build": m.extra,
+        "joints": {"all": list(m.joint_names),
+                   "manipulation": list(m.moving_joints("manipulation")),
+                   "observation": list(m.moving_joints("observation"))},
     }
 
 
@@ -110,6 +113,13 @@ def print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
         print("collision checking: on, but with coal's contacts off (a map built before "
               "reachmap's fix, which missed deep torch-leg penetrations): some witnesses may "
               "collide; re-check with `reachmap validate` or rebuild")
+    j = s["joints"]
+    if j["manipulation"] == j["observation"] == j["all"]:
+        print(f"joints: both maps solve {', '.join(j['all'])}")
+    else:
+        print(f"joints: R_m solves {', '.join(j['manipulation']) or 'none'}; R_o solves "
+              f"{', '.join(j['observation']) or 'none (a camera fixed to the body)'}; the "
+              "others are held at their stow values")
     print(f"R_m (EPMC) feasible area: {s['area_m']:.3f} m^2")
     print("   r [m]   R_o area [m^2]   R_o∩R_m [m^2]   problem type")
     for row in s["observation"]:
@@ -122,6 +132,20 @@ def print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
               f"{b.get('forward_samples', '?')} forward samples"
               + (f" (the first of {len(seeds)} builds merged, seeds "
                  f"{', '.join(str(v) for v in seeds)})" if seeds else ""))
+    cl = b.get("clearance") if b else None
+    if isinstance(cl, dict):
+        for w, name in (("manipulation", "R_m"), ("observation", "R_o")):
+            c = cl.get(w) or {}
+            if c.get("skipped"):
+                print(f"{name} witness clearance: not measured at build time "
+                      f"({c['skipped']})")
+            elif c.get("n"):
+                task = m.config.get("task", {}) if isinstance(m.config, dict) else {}
+                mc = float(task.get("min_clearance", 0.0) or 0.0)
+                print(f"{name} witness clearance (coal distance, {c['n']:,} of {c['of']:,} "
+                      f"witnesses): min {1e3 * c['min']:.1f} mm, 1st percentile "
+                      f"{1e3 * c['p01']:.1f} mm, median {1e3 * c['median']:.1f} mm"
+                      + (f" (min_clearance {1e3 * mc:g} mm)" if mc else ""))
     if b and "mirror_signs" in b:
         signs = b["mirror_signs"]
         used = m.config.get("build", {}).get("mirror", False)

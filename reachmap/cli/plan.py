@@ -214,7 +214,7 @@ def _models(args: argparse.Namespace) -> tuple[CostModel, MPOIModel]:
             MPOIModel(sigma2=args.sigma2, truncation=args.truncation))
 
 
-def _regions(args: argparse.Namespace, witnesses: bool = True) -> Regions:
+def _regions(args: argparse.Namespace, witnesses: bool | str = True) -> Regions:
     """The regions of the options (--map, --rings, --synthetic); ``witnesses``: read the
     map's witness configurations too (``prob`` needs none)."""
     from reachmap.planning.regions import MapRegions, RingRegions
@@ -299,7 +299,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     cost, mpoi = _models(args)
     if args.map:
         status(f"loading the map {args.map} ...")
-    regions = _regions(args)
+    regions = _regions(args, witnesses="lazy")  # reads the 2-3 witnesses it reports
     for t in trois:
         regions.check_radius(float(t[2]))
     planner = make_planner(args.algorithm, regions, cost=cost, mpoi=mpoi)

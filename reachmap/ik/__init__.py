@@ -15,17 +15,12 @@ stacked); every named result has the same ``q``, ``ok``, ``quality`` and an ``au
 Bad inputs raise :class:`reachmap.errors.InputError`.
 """
 
+from reachmap.ik._common import CHUNK
+from reachmap.ik._pointat import solve_pointat_batch, solve_pointat_clear_batch
+from reachmap.ik._pose import solve_pose_batch
 from reachmap.ik._results import IKResult, PointAtResult, PoseResult, ViewResult
-from reachmap.ik._solvers import (
-    CHUNK,
-    roll_variants,
-    solve_pointat_batch,
-    solve_pointat_clear_batch,
-    solve_pose_batch,
-    solve_view_batch,
-    solve_view_clear_batch,
-    tool_roll_joints,
-)
+from reachmap.ik._roll import roll_variants, tool_roll_joints
+from reachmap.ik._view import solve_view_batch, solve_view_clear_batch
 
 __all__ = [
     "CHUNK",

@@ -52,8 +52,14 @@ from typing import Any
 import h5py
 import numpy as np
 
-from reachmap.errors import MapFormatError, MapMismatchError, ReachmapError
-from reachmap.maps import SCHEMA_VERSION, ManipulationMap, ObservationMap, ReachMap
+from reachmap.errors import InputError, MapFormatError, MapMismatchError, ReachmapError
+from reachmap.maps import (
+    READABLE_SCHEMAS,
+    SCHEMA_VERSION,
+    ManipulationMap,
+    ObservationMap,
+    ReachMap,
+)
 
 __all__ = [
     "FRAME",
@@ -62,6 +68,7 @@ __all__ = [
     "ATTRS_COVERED",
     "array_sha256",
     "attrs_sha256",
+    "LazyWitnesses",
     "load_map",
     "read_header",
     "robot_sha256",
@@ -182,6 +189,10 @@ _DATASETS: tuple[_DS, ...] = (
     _DS("/manipulation/quality", "f8", "-",
         "quality score of the witness, shape (nx, ny); finite where feasible, NaN elsewhere",
         compress=True),
+    _DS("/manipulation/moving", "u1", "-",
+        "shape (nq,), /joint_names order: 1 for the joints R_m's witnesses solve over (the "
+        "chain from arm_mount to the tool), 0 for joints held at their stow values "
+        "(schema 2)"),
     _DS("/observation/x", "f8", "m",
         "x coordinates of the cell centres (TROI centres) in the body ground frame B "
         "(x forward); uniformly spaced, increasing, same spacing as y"),
@@ -203,7 +214,12 @@ _DATASETS: tuple[_DS, ...] = (
         "quality score of the witness, shape (nr, nx, ny); finite where feasible, NaN "
         "elsewhere",
         compress=True),
+    _DS("/observation/moving", "u1", "-",
+        "shape (nq,), /joint_names order: 1 for the joints R_o's witnesses solve over (the "
+        "chain to the camera; all 0 for a camera fixed to the body), 0 for joints held at "
+        "their stow values (schema 2)"),
 )
+_SINCE_2 = ("/manipulation/moving", "/observation/moving")  # absent from schema 1 files
 _TEXTS = (
     ("/robot/urdf", "the full URDF text the map was built from (UTF-8)"),
     ("/robot/toml", "the full TOML robot parameters the map was built from (UTF-8)"),
@@ -312,6 +328,10 @@ def _check_arrays(a: dict[str, np.ndarray], nq: int, witnesses: bool = True) -> 
     _check_shape("/observation/q", a["/observation/q"], (nr, nx, ny,
                                                          nq if witnesses else 0))
     _check_shape("/observation/quality", a["/observation/quality"], (nr, nx, ny))
+    for g in ("/manipulation", "/observation"):
+        if f"{g}/moving" in a:
+            _check_shape(f"{g}/moving", a[f"{g}/moving"], (nq,))
+            _check_feasible(f"{g}/moving", a[f"{g}/moving"])
     for g in ("/manipulation", "/observation"):
         _check_feasible(f"{g}/feasible", a[f"{g}/feasible"])
         _check_witness(g, a[f"{g}/feasible"], a[f"{g}/q"] if witnesses else None,
@@ -451,6 +471,8 @@ def _prepare(m: ReachMap) -> tuple[dict[str, Any], dict[str, np.ndarray], str]:
         "/observation/quality": _real("/observation/quality", om.quality),
     }
     _check_arrays(arrays, len(names))
+    arrays["/manipulation/moving"] = _moving("/manipulation/moving", mm.moving, len(names))
+    arrays["/observation/moving"] = _moving("/observation/moving", om.moving, len(names))
     width = max(len(n.encode("utf-8")) for n in names)
     arrays["/joint_names"] = np.array([n.encode("utf-8") for n in names],
                                       dtype=h5py.string_dtype("utf-8", width))
@@ -469,6 +491,17 @@ def _prepare(m: ReachMap) -> tuple[dict[str, Any], dict[str, np.ndarray], str]:
     stats = _to_json("extra", m.extra)
     attrs["attrs_sha256"] = attrs_sha256(attrs, stats)
     return attrs, arrays, stats
+
+
+def _moving(name: str, v: np.ndarray | None, nq: int) -> np.ndarray:
+    """A map's ``moving`` mask as stored: uint8 (nq,) (None: every joint moves)."""
+    if v is None:
+        return np.ones(nq, dtype=np.uint8)
+    a = np.asarray(v)
+    if a.shape != (nq,) or a.dtype.kind not in "bui":
+        raise _Invalid(name, f"must be {nq} booleans (one per joint), got shape {a.shape} "
+                             f"and dtype {a.dtype}")
+    return _bits(name, a.astype(bool))
 
 
 def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
@@ -910,16 +943,114 @@ def _witness_placeholder(f: h5py.File, spec: _DS, nq: int) -> np.ndarray:
     return np.full(shape[:-1] + (0,), np.nan)
 
 
+def _stamp(p: Path) -> tuple[int, int, int, int]:
+    """What identifies the file's content between two reads: device, inode, size, mtime."""
+    st = p.stat()
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+class LazyWitnesses:
+    """The witness configurations of one map, read from its file one row at a time.
+
+    ``load_map(path, witnesses="lazy")`` puts one of these in ``ManipulationMap.q`` and
+    ``ObservationMap.q``: a command that reports a few witnesses (``reachmap plan``) reads
+    those rows only, not the whole array (most of the file). Each row read is checked: the
+    file is the one that was loaded (same inode, size and modification time), its chunk
+    passes HDF5's Fletcher-32 checksum (a flipped byte fails the read), and the row is
+    finite exactly where the map is feasible (NaN elsewhere). The SHA-256 of the whole
+    array is *not* recomputed here: ``np.asarray(q)`` reads and checks the whole array as
+    an eager :func:`load_map` does (and ``reachmap info`` checks every array).
+
+    Index with one row, ``q[i, j]`` (R_m) or ``q[k, i, j]`` (R_o): a (nq,) float64 array
+    [rad] (NaN where infeasible).
+    """
+
+    def __init__(self, path: Path, name: str, shape: tuple[int, ...],
+                 feasible: np.ndarray) -> None:
+        self.path = path
+        self.name = name
+        self.shape = tuple(int(n) for n in shape)
+        self.ndim = len(self.shape)
+        self.dtype = np.dtype(np.float64)
+        self._feasible = feasible
+        self._stamp = _stamp(path)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __repr__(self) -> str:
+        return f"LazyWitnesses({str(self.path)!r}, {self.name!r}, shape={self.shape})"
+
+    def _check_file(self) -> None:
+        try:
+            now = _stamp(self.path)
+        except OSError as e:
+            raise MapFormatError(f"{self.path}: cannot read the witnesses any more "
+                                 f"({e.strerror or e})") from None
+        if now != self._stamp:
+            raise MapFormatError(f"{self.path}: the file changed since it was loaded; load "
+                                 "it again")
+
+    def __getitem__(self, index: Any) -> np.ndarray:
+        idx = index if isinstance(index, tuple) else (index,)
+        if (len(idx) != self.ndim - 1
+                or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool)
+                           for i in idx)):
+            raise TypeError(f"{self.name}: lazy witnesses are read one row at a time "
+                            f"({self.ndim - 1} integer indices); load the map with "
+                            "witnesses=True for whole arrays")
+        cell = tuple(int(i) for i in idx)
+        for i, n in zip(cell, self.shape, strict=False):
+            if not -n <= i < n:
+                raise IndexError(f"{self.name}: index {cell} out of range for shape "
+                                 f"{self.shape[:-1]}")
+        self._check_file()
+        with _open(self.path) as f:
+            try:
+                row = np.asarray(_dataset(f, self.name)[cell], dtype=np.float64)
+            except MapFormatError:
+                raise
+            except Exception as e:  # h5py raises OSError on a checksum failure
+                raise MapFormatError(f"{self.path}: {self.name}: cannot read the witness at "
+                                     f"{cell}, checksum or decompression failed "
+                                     f"({_reason(e)})") from None
+        feasible = bool(self._feasible[cell])
+        if feasible and not np.isfinite(row).all():
+            raise MapFormatError(f"{self.path}: {self.name}: not finite at feasible cell {cell}")
+        if not feasible and not np.isnan(row).all():
+            raise MapFormatError(f"{self.path}: {self.name}: not NaN at infeasible cell {cell}")
+        return row
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        """The whole array, read and checked as an eager load checks it (SHA-256)."""
+        self._check_file()
+        spec = next(s for s in _DATASETS if s.name == self.name)
+        with _open(self.path) as f:
+            try:
+                a = _read_array(f, spec)
+            except _Invalid as e:
+                raise MapFormatError(f"{self.path}: {e}") from None
+        if a.shape != self.shape:
+            raise MapFormatError(f"{self.path}: {self.name} has shape {a.shape}, expected "
+                                 f"{self.shape}")
+        g = self.name.rsplit("/", 1)[0]
+        try:
+            _check_witness(g, self._feasible, a, np.where(self._feasible, 0.0, np.nan))
+        except _Invalid as e:
+            raise MapFormatError(f"{self.path}: {e}") from None
+        return a if dtype is None else a.astype(dtype)
+
+
 def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
-          witnesses: bool = True) -> ReachMap:
+          witnesses: bool | str = True) -> ReachMap:
     version = _attr(f, "schema_version", "int", required=False)
     if version is None:
         raise _Invalid("schema_version", "missing root attribute (not a reachmap map file?)")
     robot = _attr(f, "robot", "str", required=False)
-    if version != SCHEMA_VERSION and not force:
+    if version not in READABLE_SCHEMAS and not force:
         raise MapMismatchError(
             f"{p}: map was written with map schema version {version}, but this reachmap "
-            f"reads schema version {SCHEMA_VERSION}; rebuild it with "
+            f"reads schema versions {', '.join(map(str, READABLE_SCHEMAS))}; rebuild it with "
             f"`{_rebuild_hint(robot, p)}` (or pass force=True to try anyway)")
     s = {k: _attr(f, k, "str") for k in _ROOT_STR_ATTRS}
     robot = s["robot"]
@@ -955,7 +1086,9 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
         raise _Invalid("/robot", "robot_sha256 does not match the stored URDF and TOML "
                                  "texts (file corrupted or edited)")
 
-    skip = () if witnesses else ("/manipulation/q", "/observation/q")
+    skip = () if witnesses is True else ("/manipulation/q", "/observation/q")
+    if version == 1:  # schema 1 files have no moving masks: every joint moves
+        skip += _SINCE_2
     a = {spec.name: _read_array(f, spec) for spec in _DATASETS if spec.name not in skip}
     raw = a.pop("/joint_names")
     if raw.ndim != 1:
@@ -966,9 +1099,15 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
         raise _Invalid("/joint_names", "not valid UTF-8") from None
     _check_joint_names(names)
     for spec in _DATASETS:
-        if spec.name in skip:
+        if spec.name in _SINCE_2 and version == 1:
+            a[spec.name] = np.ones(len(names), dtype=np.uint8)
+        elif spec.name in skip:
             a[spec.name] = _witness_placeholder(f, spec, len(names))
-    _check_arrays(a, len(names), witnesses)
+    _check_arrays(a, len(names), witnesses is True)
+    if witnesses == "lazy":
+        for g in ("/manipulation", "/observation"):
+            shape = tuple(f[f"{g}/q"].shape)
+            a[f"{g}/q"] = LazyWitnesses(p, f"{g}/q", shape, a[f"{g}/feasible"].astype(bool))
 
     extra = _from_json("/build stats_json", stats)
 
@@ -985,6 +1124,7 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
             feasible=a["/manipulation/feasible"].astype(bool),
             q=a["/manipulation/q"],
             quality=a["/manipulation/quality"],
+            moving=a["/manipulation/moving"].astype(bool),
         ),
         observation=ObservationMap(
             x=a["/observation/x"],
@@ -993,6 +1133,7 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
             feasible=a["/observation/feasible"].astype(bool),
             q=a["/observation/q"],
             quality=a["/observation/quality"],
+            moving=a["/observation/moving"].astype(bool),
         ),
         collision_checked=collision,
         created_utc=s["created_utc"],
@@ -1003,15 +1144,15 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
 
 
 def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None,
-             force: bool = False, witnesses: bool = True) -> ReachMap:
+             force: bool = False, witnesses: bool | str = True) -> ReachMap:
     """Read and fully validate a map file.
 
     All data is read eagerly, so checksum failures surface here. Checked: the file is
-    HDF5; ``schema_version`` equals :data:`~reachmap.maps.SCHEMA_VERSION`; the stored
-    ``robot_sha256`` matches the stored URDF + TOML texts and, when given,
-    ``expected_sha256``; every dataset is present with the right dtype, consistent shape
-    and matching ``sha256``; x/y uniformly spaced, increasing and square; r increasing;
-    feasible only 0/1; q (and quality) finite exactly where feasible, NaN elsewhere.
+    HDF5; ``schema_version`` is one of :data:`~reachmap.maps.READABLE_SCHEMAS` (schema 1:
+    every joint moving); the stored ``robot_sha256`` matches the stored URDF + TOML texts
+    and, when given, ``expected_sha256``; every dataset is present with the right dtype,
+    consistent shape and matching ``sha256``; x/y uniformly spaced, increasing and square;
+    r increasing; feasible only 0/1; q (and quality) finite exactly where feasible, NaN elsewhere.
 
     Args:
         path: the map file.
@@ -1023,6 +1164,9 @@ def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None
             maps' ``q`` arrays are empty stand-ins of shape (..., 0), neither read nor
             checked (their shapes are); for what needs only feasibility and quality
             (``reachmap info``, ``prob``, ``classify``), several times faster.
+            ``"lazy"``: each ``q`` is a :class:`LazyWitnesses` that reads one witness
+            row at a time from the file when asked (checked by its chunk's Fletcher-32
+            and against ``feasible``; ``reachmap plan``: it reports two or three).
 
     Raises:
         MapFormatError: unreadable, truncated, corrupted or malformed file (the message
@@ -1030,7 +1174,11 @@ def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None
         MapMismatchError: other schema version or other robot description (with the
             ``reachmap build`` command that rebuilds the map).
     """
+    if witnesses not in (True, False, "lazy"):
+        raise InputError(f"witnesses must be True, False or 'lazy', got {witnesses!r}")
     p = Path(os.fspath(path))
+    if witnesses == "lazy":
+        p = p.resolve()
     with _open(p) as f:
         try:
             return _load(f, p, expected_sha256, force, witnesses)
@@ -1074,7 +1222,7 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
 def _header(f: h5py.File, p: Path) -> dict[str, Any]:
     h: dict[str, Any] = {"path": str(p), "file_size": p.stat().st_size}
     h["schema_version"] = _attr(f, "schema_version", "int", required=False)
-    h["schema_supported"] = h["schema_version"] == SCHEMA_VERSION
+    h["schema_supported"] = h["schema_version"] in READABLE_SCHEMAS
     for k in ("robot", "robot_sha256", "created_utc", "reachmap_version", "frame", "units"):
         h[k] = _attr(f, k, "str", required=False)
     h["collision_checked"] = _attr(f, "collision_checked", "bool", required=False)

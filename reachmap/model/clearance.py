@@ -3,7 +3,7 @@
 The NSV solver filters collisions (coal, through Pinocchio) after it solves; near the
 body the views it finds often collide (a torch or camera grazing the body) where a
 collision-free view lies a few millimetres away. :func:`_arm_clearance` gives the
-max-min refinement of :mod:`reachmap.ik._solvers` a margin to climb: the least signed distance
+max-min refinements of :mod:`reachmap.ik._maxmin` a margin to climb: the least signed distance
 [m] from a set of spheres carried by the arm's joints to the boxes fixed to the body
 (body, legs, ground slab), minus the sphere radius, with its gradient.
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import coal
 import numba as nb
@@ -228,3 +229,18 @@ def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_ce
             g[k] = bn[0] * w0 + bn[1] * w1 + bn[2] * w2
         k = parent[k]
     return best
+
+
+def clearance_summary(distances: Any) -> dict[str, Any]:
+    """The clearance distribution of signed distances [m] (1-D, any length).
+
+    Returns ``{"n", "min", "p01", "median"}``: the number of finite values, their minimum,
+    1st percentile (numpy's linear interpolation) and median [m]; the three values are
+    None when there is no finite value. Non-finite values are left out.
+    """
+    d = np.asarray(distances, dtype=float).ravel()
+    d = d[np.isfinite(d)]
+    if len(d) == 0:
+        return {"n": 0, "min": None, "p01": None, "median": None}
+    return {"n": int(len(d)), "min": float(d.min()), "p01": float(np.percentile(d, 1.0)),
+            "median": float(np.median(d))}

@@ -1,7 +1,7 @@
 """Robot descriptions on disk: the built-in registry and TOML/URDF loading.
 
-A robot is a URDF plus a TOML file of parameters (see ``urdf/spot_z1.toml`` for every
-key). Built-in robots ship inside the package (``reachmap.robot_data``, the repository's
+A robot is a URDF plus a TOML file of parameters (every key: ``docs/robot-toml.md``).
+Built-in robots ship inside the package (``reachmap.robot_data``, the repository's
 ``urdf/`` folder). This is the only module of the robot layer that touches files; the
 numerical core takes the resulting :class:`~reachmap.model.robot.RobotModel`.
 """
@@ -16,7 +16,8 @@ from pathlib import Path
 from reachmap.config import RobotConfig
 from reachmap.errors import ConfigError, ReachmapError, choices
 from reachmap.io.hdf5 import robot_sha256
-from reachmap.model.robot import RobotModel, build_robot
+from reachmap.model import mounts
+from reachmap.model.robot import RobotModel, build_robot, resolve_robot
 from reachmap.model.urdfgen import erd_share_dir
 
 if sys.version_info >= (3, 11):
@@ -30,17 +31,42 @@ DEFAULT_ROBOT = "spot_z1"
 
 @dataclass(frozen=True)
 class RobotSource:
-    """The two texts that define a robot, and where they came from."""
+    """The two texts that define a robot, and where they came from.
+
+    ``urdf_text`` and ``toml_text`` are what a map stores (``/robot/urdf``,
+    ``/robot/toml``) and what :attr:`sha256` covers: the *effective* URDF (the TOML's
+    ``[tool]`` and ``[camera]`` mounts added) and the *resolved* TOML (numeric body height,
+    the added frames named, every locked joint listed), so a map is rebuilt from its own
+    two texts (:func:`robot_from_texts`) without the user's files or package look-ups for
+    the mounts. For a TOML without mounts, ``"auto"`` or ``lock_at_zero`` (the built-in
+    robots) they are the files as read, byte for byte. ``given_urdf`` and ``given_toml``
+    are the files as read, ``given`` the config as written.
+    """
 
     name: str
     urdf_text: str
     toml_text: str
-    config: RobotConfig
+    config: RobotConfig  # resolved
     origin: str  # "builtin" or the TOML path
+    given_urdf: str = ""
+    given_toml: str = ""
+    given: RobotConfig | None = None  # the config as written (mounts, "auto")
+    urdf_path: str = ""  # the URDF file read
+    package_dirs: tuple[str, ...] = ()  # for the package:// URIs of its collision meshes
 
     @property
     def sha256(self) -> str:
         return robot_sha256(self.urdf_text, self.toml_text)
+
+    @property
+    def effective_urdf(self) -> str:
+        """The URDF with the mounts added (= :attr:`urdf_text`)."""
+        return self.urdf_text
+
+    @property
+    def effective_toml(self) -> str:
+        """The resolved TOML (= :attr:`toml_text`)."""
+        return self.toml_text
 
 
 def _builtin_dir() -> Path:
@@ -55,7 +81,8 @@ def _builtin_dir() -> Path:
 
 
 def parse_toml(toml_text: str, where: str) -> RobotConfig:
-    """Parse robot parameters from TOML text (data only; nothing is executed)."""
+    """Parse robot parameters from TOML text (data only; nothing is executed). The config
+    may have mounts and ``body_height = "auto"`` (see :func:`read_robot`)."""
     try:
         d = tomllib.loads(toml_text)
     except tomllib.TOMLDecodeError as err:
@@ -63,10 +90,23 @@ def parse_toml(toml_text: str, where: str) -> RobotConfig:
     return RobotConfig.from_dict(d, where)
 
 
-def read_robot(spec: str) -> RobotSource:
-    """Read a built-in robot by name, or a robot from a ``PATH.toml``.
+def _package_dirs(urdf_text: str, urdf_path: Path | None) -> list[str]:
+    dirs = mounts.collision_package_dirs(urdf_text, urdf_path)
+    try:
+        dirs.append(str(erd_share_dir()))  # the built-in robots' meshes
+    except ReachmapError:
+        pass
+    return list(dict.fromkeys(dirs))
 
-    The TOML's ``urdf`` key is resolved relative to the TOML file's folder.
+
+def read_robot(spec: str) -> RobotSource:
+    """Read a built-in robot by name, or a robot from a ``PATH.toml``, and resolve it.
+
+    The TOML's ``urdf`` key is a path relative to the TOML file's folder, or
+    ``"package-name:path/inside/its/share/folder"``
+    (:func:`reachmap.model.mounts.resolve_urdf_path`). A TOML with mounts, ``body_height =
+    "auto"`` or ``unlisted_joints = "lock_at_zero"`` is resolved here (the URDF's model is
+    built once, :func:`reachmap.model.robot.resolve_robot`); one without is only read.
     """
     if spec in BUILTIN:
         toml_path = _builtin_dir() / f"{spec}.toml"
@@ -81,26 +121,40 @@ def read_robot(spec: str) -> RobotSource:
     except OSError as err:
         raise ConfigError(f"cannot read robot file {toml_path}: {err.strerror or err}") from err
     cfg = parse_toml(toml_text, str(toml_path))
-    urdf_path = (toml_path.parent / cfg.urdf).resolve()
+    try:
+        urdf_path = mounts.resolve_urdf_path(cfg.urdf, toml_path.parent)
+    except ConfigError as err:
+        raise ConfigError(f"{toml_path}: {err}") from err
     try:
         urdf_text = urdf_path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(f"{toml_path}: cannot read urdf {urdf_path}: {err.strerror or err}"
                           ) from err
-    return RobotSource(cfg.name, urdf_text, toml_text, cfg, origin)
+    dirs = _package_dirs(urdf_text, urdf_path)
+    eff_urdf, eff_toml, resolved = urdf_text, toml_text, cfg
+    if not cfg.resolved or cfg.unlisted_joints != "error":
+        res = resolve_robot(urdf_text, cfg, dirs)
+        eff_urdf, resolved = res.urdf_text, res.config
+        eff_toml = mounts.resolved_toml(cfg, resolved, toml_text)
+    return RobotSource(cfg.name, eff_urdf, eff_toml, resolved, origin, given_urdf=urdf_text,
+                       given_toml=toml_text, given=cfg, urdf_path=str(urdf_path),
+                       package_dirs=tuple(dirs))
 
 
 def load_robot(spec: str | RobotSource) -> RobotModel:
     """Read (if needed) and build a robot model; see :func:`read_robot`."""
     src = read_robot(spec) if isinstance(spec, str) else spec
-    return build_robot(src.urdf_text, src.config, package_dirs=[str(erd_share_dir())])
+    dirs = list(src.package_dirs) or _package_dirs(src.urdf_text, None)
+    return build_robot(src.urdf_text, src.config, package_dirs=dirs)
 
 
 def robot_from_texts(urdf_text: str, toml_text: str, where: str = "map") -> RobotModel:
-    """Build a robot from the two texts stored in a map file (``/robot/urdf``, ``/robot/toml``)."""
+    """Build a robot from the two texts stored in a map file (``/robot/urdf``, ``/robot/toml``):
+    the effective URDF and the resolved TOML of :class:`RobotSource` (a TOML with mounts
+    works too: they are added again)."""
     cfg = parse_toml(toml_text, where)
     try:
-        share = [str(erd_share_dir())]
+        dirs = _package_dirs(urdf_text, None)
     except ReachmapError:
-        share = []
-    return build_robot(urdf_text, cfg, package_dirs=share)
+        dirs = []
+    return build_robot(urdf_text, cfg, package_dirs=dirs)

@@ -10,12 +10,18 @@ Collision pairs: every arm-moving geometry against every geometry fixed to the b
 (mid-range of the limits) — the usual "never/adjacent" rule of SRDF generators. A ground
 slab (z < 0 in B, fixed to the body) collides with every arm geometry, so no witness puts
 the arm, torch or camera below the ground.
+
+A config with mounts or ``body_height = "auto"`` is resolved first (:func:`resolve_robot`,
+:mod:`reachmap.model.mounts`): the model is built from the *effective URDF* (the mounts
+added) and holds the resolved config. Every movable joint must be on the chain from
+``arm_mount`` to the tool or the camera, or locked (or ``unlisted_joints =
+"lock_at_zero"``).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import coal
 import numpy as np
@@ -23,6 +29,7 @@ import pinocchio as pin
 
 from reachmap.config import RobotConfig
 from reachmap.errors import FrameNotFound, RobotModelError
+from reachmap.model import mounts
 from reachmap.model.clearance import ArmSpheres, arm_spheres
 from reachmap.model.kinematics import Chain, Frame, extract_chain, extract_frame
 
@@ -42,12 +49,16 @@ class RobotModel:
     """A robot ready for reachmap: reduced Pinocchio model, chain, frames, collisions.
 
     Attributes:
-        config: the robot's parameters.
+        config: the robot's parameters, resolved (numeric body height, frames that exist).
+        urdf_text: the effective URDF (with the config's mounts added).
         model: reduced Pinocchio model (arm joints only), root = URDF root link.
         geom: collision GeometryModel with the collision pairs described above.
         chain: flat kinematic chain for the compiled kernels.
         tool, camera, mount: frames of the tool tip, camera optical frame, arm base.
         tool_axis: unit flame axis in the tool frame, (3,).
+        tool_joints, camera_joints: names of the joints (root first) that move the tool
+            frame and the camera frame; today both are the arm's, but a camera on another
+            chain (a head) would have its own.
     """
 
     config: RobotConfig
@@ -61,6 +72,8 @@ class RobotModel:
     tool_axis: np.ndarray
     body_boxes: BodyBoxes
     excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
+    tool_joints: tuple[str, ...] = ()
+    camera_joints: tuple[str, ...] = ()
     _coll: tuple | None = field(default=None, repr=False, compare=False)
     _spheres: ArmSpheres | None = field(default=None, repr=False, compare=False)
     _pool: tuple | None = field(default=None, repr=False, compare=False)
@@ -76,6 +89,39 @@ class RobotModel:
     def q_reference(self) -> np.ndarray:
         """Mid-range configuration [rad], (nq,)."""
         return 0.5 * (self.chain.lower + self.chain.upper)
+
+    def q_stow(self) -> np.ndarray:
+        """Where a map holds the joints off its chain [rad or m], (nq,): the TOML's
+        ``[stow_joints]`` values, mid-range for the joints it does not list."""
+        q = self.q_reference()
+        for k, name in enumerate(self.chain.joint_names):
+            if name in self.config.stow_joints:
+                q[k] = self.config.stow_joints[name]
+        return q
+
+    def map_joints(self, which: str) -> tuple[str, ...]:
+        """The joints map ``which`` solves over, in chain order: ``"manipulation"`` (R_m)
+        the tool's chain, ``"observation"`` (R_o) the camera's (none for a camera fixed to
+        the body). A model built without chains (``tool_joints`` empty): every joint."""
+        if which not in ("manipulation", "observation"):
+            raise ValueError(f"which must be 'manipulation' or 'observation', got {which!r}")
+        names = self.tool_joints if which == "manipulation" else self.camera_joints
+        if not self.tool_joints and not self.camera_joints:
+            return self.chain.joint_names
+        return tuple(n for n in self.chain.joint_names if n in set(names))
+
+    def for_map(self, which: str) -> RobotModel:
+        """The robot as map ``which`` (see :meth:`map_joints`) solves it: the joints off its
+        chain held at :meth:`q_stow` (their limits collapsed to that value), so that its
+        witnesses are whole configurations in which only its own chain moves. ``self`` when
+        the map solves over every joint (a camera on the tool's chain)."""
+        free = np.array([n in set(self.map_joints(which)) for n in self.chain.joint_names])
+        if free.all():
+            return self
+        st = self.q_stow()
+        lo = np.where(free, self.chain.lower, st)
+        hi = np.where(free, self.chain.upper, st)
+        return replace(self, chain=replace(self.chain, lower=lo, upper=hi))
 
     def T_B_root(self) -> pin.SE3:
         """Pose of the URDF root in the body ground frame B."""
@@ -101,8 +147,38 @@ class RobotModel:
             self._spheres = arm_spheres(self.model, self.geom, self.config.body_height)
         return self._spheres
 
+    @property
+    def margin(self) -> float:
+        """The task's ``min_clearance`` [m]: :meth:`collides` counts shapes closer than this
+        as colliding (0: touching or penetrating only), see :meth:`pair_margins`."""
+        return float(self.config.task.min_clearance)
+
+    def pair_margins(self) -> np.ndarray:
+        """The clearance each collision pair must keep [m], (npairs,): :attr:`margin`, except
+        for pairs already closer than it at the reference configuration (links that cannot
+        move apart, such as two wrist links a few millimetres apart): those keep the plain
+        collision test (margin 0), as pairs that touch at the reference are not checked at
+        all. :func:`reachmap.model.check.check_robot` lists them."""
+        npairs = len(self.geom.collisionPairs)
+        if self.margin <= 0.0:
+            return np.zeros(npairs)
+        d = pair_distances(self.model, self.geom, self.q_reference())
+        return np.where(d >= self.margin, self.margin, 0.0)
+
+    def tight_pairs(self) -> list[tuple[str, str, float]]:
+        """Collision pairs closer than :attr:`margin` at the reference configuration (their
+        names and distance [m]): the margin does not apply to them."""
+        if self.margin <= 0.0:
+            return []
+        d = pair_distances(self.model, self.geom, self.q_reference())
+        objs = self.geom.geometryObjects
+        return [(objs[cp.first].name, objs[cp.second].name, float(dk))
+                for cp, dk in zip(self.geom.collisionPairs, d, strict=True)
+                if dk < self.margin]
+
     def collides(self, Q: np.ndarray) -> np.ndarray:
-        """Whether each configuration is in collision (coal, through Pinocchio).
+        """Whether each configuration is in collision (coal, through Pinocchio), or closer
+        than :attr:`margin` to a collision (the task's ``min_clearance``).
 
         Batches of at least ``_POOL_MIN`` configurations go to
         ``pin.computeCollisionsInParallel`` over a ``pin.GeometryPool`` (one
@@ -130,18 +206,55 @@ class RobotModel:
             nt = _threads()
             # the caches belong to this model and geometry (not to a dataclasses.replace copy)
             if (self._pool is None or self._pool[0] != nt or self._pool[1] is not self.model
-                    or self._pool[2] is not self.geom):
+                    or self._pool[2] is not self.geom or self._pool[4] != self.margin):
                 self._pool = (nt, self.model, self.geom,
-                              geometry_pool(self.model, self.geom, nt))
+                              geometry_pool(self.model, self.geom, nt, self.pair_margins()),
+                              self.margin)
             res = pin.computeCollisionsInParallel(nt, self._pool[3], np.asfortranarray(Q.T),
                                                   True)
             return np.asarray(res, dtype=bool).reshape(n)
-        if self._coll is None or self._coll[2] is not self.geom or self._coll[3] is not self.model:
-            self._coll = (self.model.createData(), geometry_data(self.geom), self.geom,
-                          self.model)
+        if (self._coll is None or self._coll[2] is not self.geom
+                or self._coll[3] is not self.model or self._coll[4] != self.margin):
+            self._coll = (self.model.createData(),
+                          geometry_data(self.geom, self.pair_margins()), self.geom,
+                          self.model, self.margin)
         data, gdata = self._coll[:2]
         for s in range(n):
             out[s] = pin.computeCollisions(self.model, data, self.geom, gdata, Q[s], True)
+        return out
+
+    def has_meshes(self) -> bool:
+        """Whether the collision model has mesh (or convex-hull) geometry, whose distance
+        queries cost up to a second each (primitives: tens of microseconds)."""
+        prim = (coal.Box, coal.Cylinder, coal.Sphere, coal.Capsule, coal.Cone, coal.Ellipsoid)
+        return any(not isinstance(o.geometry, prim) for o in self.geom.geometryObjects)
+
+    def clearance(self, Q: np.ndarray, budget_s: float | None = None) -> np.ndarray:
+        """Least signed distance [m] over the collision pairs (negative: penetration) of
+        each configuration, by coal's distance queries (GJK/EPA, exact on meshes too).
+
+        Args:
+            Q: configurations [rad], shape (n, nq).
+            budget_s: stop after this many seconds (mesh geometry costs up to a second
+                per configuration); the configurations not reached get NaN.
+
+        Returns:
+            float, shape (n,).
+        """
+        import time
+
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
+        out = np.full(len(Q), np.nan)
+        if len(self.geom.collisionPairs) == 0:
+            out[:] = np.inf
+            return out
+        data, gdata = self.model.createData(), pin.GeometryData(self.geom)
+        t0 = time.perf_counter()
+        for n, q in enumerate(Q):
+            pin.computeDistances(self.model, data, self.geom, gdata, q)
+            out[n] = min(r.min_distance for r in gdata.distanceResults)
+            if budget_s is not None and time.perf_counter() - t0 > budget_s:
+                break
         return out
 
     def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
@@ -157,9 +270,13 @@ class RobotModel:
         return out
 
 
-def robust_requests(gdata: pin.GeometryData) -> pin.GeometryData:
+def robust_requests(gdata: pin.GeometryData, margin: float | np.ndarray = 0.0
+                    ) -> pin.GeometryData:
     """Set every collision request of ``gdata`` (changed in place, and returned) so that
-    coal's answer does not depend on earlier queries and does not miss penetrations.
+    coal's answer does not depend on earlier queries and does not miss penetrations, and
+    (``margin`` > 0 [m], one value or one per collision pair: :meth:`RobotModel.pair_margins`)
+    so that two shapes closer than ``margin`` count as colliding (coal's
+    ``security_margin``).
 
     Two coal 3.0 behaviours (through pin 4.1) made it report real collisions as free:
 
@@ -177,21 +294,36 @@ def robust_requests(gdata: pin.GeometryData) -> pin.GeometryData:
             req.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
             req.enable_cached_gjk_guess = False
             req.enable_contact = True
+        m = np.broadcast_to(np.asarray(margin, dtype=float), (len(gdata.collisionRequests),))
+        for req, mk in zip(gdata.collisionRequests, m, strict=True):
+            if mk > 0.0:
+                req.security_margin = float(mk)
     return gdata
 
 
-def geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
+def geometry_data(geom: pin.GeometryModel, margin: float | np.ndarray = 0.0
+                  ) -> pin.GeometryData:
     """GeometryData whose collision queries are independent of the previous one and compute
-    contacts (:func:`robust_requests`: both settings made coal miss real collisions)."""
-    return robust_requests(pin.GeometryData(geom))
+    contacts (:func:`robust_requests`: both settings made coal miss real collisions);
+    ``margin`` [m]: shapes closer than this collide."""
+    return robust_requests(pin.GeometryData(geom), margin)
 
 
-def geometry_pool(model: pin.Model, geom: pin.GeometryModel, size: int) -> pin.GeometryPool:
+def pair_distances(model: pin.Model, geom: pin.GeometryModel, q: np.ndarray) -> np.ndarray:
+    """coal's distance [m] of every collision pair at configuration q (negative:
+    penetration), (npairs,)."""
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.computeDistances(model, data, geom, gdata, np.asarray(q, dtype=float))
+    return np.array([r.min_distance for r in gdata.distanceResults], dtype=float)
+
+
+def geometry_pool(model: pin.Model, geom: pin.GeometryModel, size: int,
+                  margin: float | np.ndarray = 0.0) -> pin.GeometryPool:
     """A ``pin.GeometryPool`` of ``size`` model/geometry data copies for
-    ``pin.computeCollisionsInParallel``, each with :func:`robust_requests`."""
+    ``pin.computeCollisionsInParallel``, each with :func:`robust_requests` (``margin``)."""
     pool = pin.GeometryPool(model, geom, size)
     for k in range(pool.size()):
-        robust_requests(pool.getGeometryData(k))  # a reference: changed in place
+        robust_requests(pool.getGeometryData(k), margin)  # a reference: changed in place
     return pool
 
 
@@ -209,52 +341,133 @@ def _frame_id(model: pin.Model, name: str) -> int:
     return ids[-1]
 
 
-def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | None = None,
-                ) -> RobotModel:
-    """Build a :class:`RobotModel` from URDF text and parameters.
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
 
-    Raises:
-        RobotModelError: the URDF does not parse or has unsupported joints.
-        FrameNotFound: a configured frame or locked joint does not exist.
-    """
+
+def _load_full(urdf_text: str, package_dirs: list[str] | None) -> tuple[pin.Model,
+                                                                          pin.GeometryModel]:
     try:
         full = pin.buildModelFromXML(urdf_text)
     except Exception as err:  # Pinocchio raises ValueError/RuntimeError with long text
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise RobotModelError(f"the URDF does not parse: {first}") from err
+        raise RobotModelError(f"the URDF does not parse: {_first_line(err)}") from err
     try:
         geom_full = pin.buildGeomFromUrdfString(full, urdf_text, pin.COLLISION,
                                                 package_dirs=package_dirs or [])
     except Exception as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise RobotModelError(f"the URDF's collision geometry cannot be loaded: {first}") from err
+        raise RobotModelError(
+            f"the URDF's collision geometry cannot be loaded: {_first_line(err)}") from err
+    return full, geom_full
 
+
+def _lock_value(q: np.ndarray, joint: pin.JointModel, val: float) -> None:
+    """Write a locked joint's value [rad or m] into q (a continuous joint is (cos, sin))."""
+    if joint.nq == 1:
+        q[joint.idx_q] = val
+    elif joint.nq == 2 and joint.nv == 1:
+        q[joint.idx_q:joint.idx_q + 2] = (np.cos(val), np.sin(val))
+    else:
+        raise RobotModelError(f"joint {joint.shortname()} with {joint.nq} coordinates cannot "
+                              "be locked at one value")
+
+
+@dataclass
+class ResolvedRobot:
+    """A config resolved against its URDF (:func:`resolve_robot`)."""
+
+    urdf_text: str  # the effective URDF (mounts added)
+    config: RobotConfig  # resolved: numeric body_height, no mounts, every lock listed
+    model: pin.Model  # reduced model (locked joints removed)
+    geom: pin.GeometryModel  # its collision geometry (no ground slab)
+    full: pin.Model  # the model with every joint
+    tool_joints: tuple[str, ...]
+    camera_joints: tuple[str, ...]
+    contact: mounts.GroundContact | None  # lowest body points, when computed
+
+
+def resolve_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | None = None,
+                  with_contact: bool = False) -> ResolvedRobot:
+    """Resolve ``config`` against ``urdf_text``: add the mounts (the effective URDF), check
+    that every movable joint is on the chain from ``arm_mount`` to the tool or the camera
+    or locked (locking the others at 0 with ``unlisted_joints = "lock_at_zero"``), lock
+    them, and compute ``body_height = "auto"`` (:func:`mounts.lowest_points`).
+
+    Raises:
+        RobotModelError: the URDF does not parse, a mount cannot be added, joints are
+            neither on the chains nor locked, the auto height is impossible.
+        FrameNotFound: a configured frame, mount parent or locked joint does not exist.
+    """
+    eff = mounts.rename_clashing_fixed_joints(mounts.apply_mounts(urdf_text, config))
+    full, geom_full = _load_full(eff, package_dirs)
     names = list(full.names)
-    lock_ids, q_ref = [], pin.neutral(full)
-    for jn, val in config.locked_joints.items():
+    for jn in config.locked_joints:
         if jn not in names:
             raise FrameNotFound(jn, names[1:], what="locked joint")
+    for fr in (config.arm_mount, config.tool_frame, config.camera_frame):
+        if not any(f.name == fr for f in full.frames):
+            raise FrameNotFound(fr, [f.name for f in full.frames])
+    locked = dict(config.locked_joints)
+    extra = mounts.unlisted_joints(full, config)
+    if extra and config.unlisted_joints != "lock_at_zero":
+        raise mounts.unlisted_error(extra, config)
+    locked.update(dict.fromkeys(extra, 0.0))
+    lock_ids, q_ref = [], pin.neutral(full)
+    for jn, val in locked.items():
         jid = names.index(jn)
         lock_ids.append(jid)
-        q_ref[full.joints[jid].idx_q] = val
+        _lock_value(q_ref, full.joints[jid], val)
     if lock_ids:
-        model, geom = pin.buildReducedModel(full, geom_full, lock_ids, q_ref)
+        try:
+            model, geom = pin.buildReducedModel(full, geom_full, lock_ids, q_ref)
+        except Exception as err:  # Pinocchio's ValueError/RuntimeError
+            raise RobotModelError(
+                f"Pinocchio cannot lock the joints of this URDF: {_first_line(err)}") from err
     else:
         model, geom = full, geom_full
-    chain = extract_chain(model, config.body_height)
-    tool = extract_frame(model, config.tool_frame)
-    camera = extract_frame(model, config.camera_frame)
-    mount = extract_frame(model, config.arm_mount)
-    for fr, what in ((tool, "tool_frame"), (camera, "camera_frame")):
-        if fr.joint < 0:
-            raise RobotModelError(f"{what} {fr.name!r} is not moved by any arm joint")
-    _add_ground(geom, config.body_height)
+    contact = None
+    body_height = config.body_height
+    if with_contact or config.auto_height:
+        contact = mounts.lowest_points(model, geom)
+        if config.auto_height:
+            body_height = mounts.check_auto_height(contact)
+    resolved = replace(config, body_height=body_height, tool=None, camera_mount=None,
+                       unlisted_joints="error", locked_joints=locked)
+    locked_set = set(locked)
+    tool_j, cam_j = mounts.chain_joints(full, config)
+    return ResolvedRobot(eff, resolved, model, geom, full,
+                         tuple(j for j in tool_j if j not in locked_set),
+                         tuple(j for j in cam_j if j not in locked_set), contact)
+
+
+def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | None = None,
+                ) -> RobotModel:
+    """Build a :class:`RobotModel` from URDF text and parameters (resolved first by
+    :func:`resolve_robot` when the config has mounts or an auto body height).
+
+    Raises:
+        RobotModelError: the URDF does not parse, has unsupported joints, or joints that
+            are neither on the arm's chains nor locked.
+        FrameNotFound: a configured frame or locked joint does not exist.
+    """
+    res = resolve_robot(urdf_text, config, package_dirs)
+    cfg, model, geom = res.config, res.model, res.geom
+    body_height = float(cfg.body_height)
+    chain = extract_chain(model, body_height)
+    tool = extract_frame(model, cfg.tool_frame)
+    camera = extract_frame(model, cfg.camera_frame)
+    mount = extract_frame(model, cfg.arm_mount)
+    if tool.joint < 0:
+        raise RobotModelError(f"tool_frame {tool.name!r} is not moved by any arm joint")
+    # a camera frame fixed to the body (joint -1) is a body camera: R_o needs no joint
+    _add_ground(geom, body_height)
     excluded = _setup_collision_pairs(model, geom)
-    boxes = _body_boxes(model, geom, config.body_height)
-    return RobotModel(config=config, urdf_text=urdf_text, model=model, geom=geom, chain=chain,
-                      tool=tool, camera=camera, mount=mount,
-                      tool_axis=np.asarray(config.tool_axis, dtype=float),
-                      body_boxes=boxes, excluded_pairs=excluded)
+    boxes = _body_boxes(model, geom, body_height)
+    return RobotModel(config=cfg, urdf_text=res.urdf_text, model=model, geom=geom,
+                      chain=chain, tool=tool, camera=camera, mount=mount,
+                      tool_axis=np.asarray(cfg.tool_axis, dtype=float),
+                      body_boxes=boxes, excluded_pairs=excluded,
+                      tool_joints=res.tool_joints, camera_joints=res.camera_joints)
 
 
 GROUND = "ground"
