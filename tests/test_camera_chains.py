@@ -146,3 +146,18 @@ def test_robot_check_reports_the_camera_chain_and_no_tool_alignment_for_a_head(h
     assert not [w for w in rep.warnings if "look along the tool" in w]
     text = "\n".join(rep.lines())
     assert "head_pan" in text and "head_tilt" in text
+
+
+def test_the_turn_pass_turns_the_first_revolute_joint_of_the_camera_chain(head, body, spot):
+    from reachmap.builder._context import _Build
+
+    def turn_joint(robot):
+        b = _Build.__new__(_Build)  # only what turn_joint reads
+        b.robot, b.cfg = robot, BuildConfig()
+        return b.turn_joint()
+
+    assert turn_joint(spot) == 0  # a hand camera: the arm's base (the default map's)
+    _, robot, _ = head
+    assert robot.joint_names[turn_joint(robot)] == "head_pan"
+    _, robot, _ = body
+    assert turn_joint(robot) is None  # a body camera: nothing to turn

@@ -297,7 +297,7 @@ def _default_build_units(compile_s=None):
 
     cfg = BuildConfig()
     b = types.SimpleNamespace(cfg=cfg, radii=cfg.grid.radii, shape=(464, REFERENCE_CELLS // 464),
-                              jm=np.arange(3))
+                              jm=np.arange(3), turn_joint=lambda: 0)
     warm = _stage_steps(b, DEFAULT_PIPELINE)
     return _stage_steps(b, DEFAULT_PIPELINE, compile_s), warm, REFERENCE_SECONDS / sum(warm)
 

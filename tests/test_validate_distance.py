@@ -10,6 +10,7 @@ import re
 import struct
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from reachmap.analysis import validate as V
@@ -233,18 +234,28 @@ def test_min_clearance_failures_are_counted(tiny):
     m = with_task_key(tiny, "min_clearance", margin)
     rep = V.recheck_witnesses(m, workers=1)
     assert rep.distance["min_clearance"] == margin
-    full = V._Checker(m).clearance
+    ck = V._Checker(m)
+    # the oracle: coal's distance of every pair against its margin (the margin, except on
+    # pairs already closer at the reference configuration: the builder's rule)
+    pm = ck.robot.pair_margins()
+    data, gd = ck.model.createData(), pin.GeometryData(ck.robot.geom)
+
+    def near(q):
+        ck.q_pin[ck.idx] = q
+        pin.computeDistances(ck.model, data, ck.robot.geom, gd, ck.q_pin)
+        return any(r.min_distance < mk for r, mk in zip(gd.distanceResults, pm, strict=True))
+
     for s, w in ((rep.manipulation, tiny.manipulation), (rep.observation, tiny.observation)):
-        n_low = int((full(w.q[w.feasible.astype(bool)]) < margin).sum())
+        n_low = sum(near(q) for q in w.q[w.feasible.astype(bool)])
         assert s.below_min_clearance == s.failed_by_check.get("min_clearance", 0) == n_low
         assert all(f.checks == ("min_clearance",) for f in s.failures)
-        assert all("< min_clearance" in f.detail for f in s.failures)
+        assert all("than min_clearance" in f.detail for f in s.failures)
     assert rep.manipulation.below_min_clearance >= 1 and not rep.ok and not rep.provenance
     assert "min_clearance" in V.CHECKS
-    # only measured witnesses can fail it
+    # every witness is checked, measured (distance sample) or not
     none = V.recheck_witnesses(m, distance_samples=0, workers=1)
-    assert none.manipulation.below_min_clearance == 0, none.provenance
-    assert none.ok, (none.provenance, none.manipulation.failed_by_check)
+    assert none.manipulation.below_min_clearance == rep.manipulation.below_min_clearance
+    assert not none.ok
 
 
 # --------------------------------------------------------------------------- CLI

@@ -35,9 +35,10 @@ Check names (the ``checks`` of a :class:`WitnessFailure`):
                       coal's collision query says so, or its signed distance is below
                       -1e-6 m (two code paths of coal; the collision query alone, with
                       coal's default requests, missed torch-leg penetrations)
-``min_clearance``     the witness's coal signed distance is below the task's
-                      ``min_clearance`` [m] (only when that is > 0, and only for the
-                      witnesses whose distance was measured)
+``min_clearance``     the witness comes closer than the task's ``min_clearance`` [m]
+                      to a collision (only when that is > 0; every witness: coal's
+                      collision query with that security margin, on the pairs the
+                      builder applies it to, ``RobotModel.pair_margins``)
 
 Every witness gets the collision query. The signed distance (the second opinion, and the
 clearance distribution of :func:`clearance_summary`) costs far more on mesh geometry (0.08-
@@ -536,6 +537,35 @@ class _Checker:
             out[n] = pin.computeCollisions(self.model, self.data, geom, g, self.q_pin, True)
         return out
 
+    def collides_margin(self, Q: np.ndarray) -> np.ndarray:
+        """Whether each map-order configuration (n, nq) comes closer than the task's
+        ``min_clearance`` to a collision: coal's collision query with that security
+        margin on every pair, except pairs already closer at the reference configuration
+        (:meth:`RobotModel.pair_margins`, the builder's rule), which keep the plain test.
+        All False when ``min_clearance`` is 0."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = np.zeros(len(Q), dtype=bool)
+        geom = self.robot.geom
+        if self.robot.margin <= 0.0 or len(geom.collisionPairs) == 0:
+            return out
+        if getattr(self, "_gd_margin", None) is None:
+            import warnings
+
+            gd = self._contacts(pin.GeometryData(geom))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                for req, m in zip(gd.collisionRequests, self.robot.pair_margins(),
+                                  strict=True):
+                    req.enable_cached_gjk_guess = False
+                    if m > 0.0:
+                        req.security_margin = float(m)
+            self._gd_margin = gd
+        for n, q in enumerate(Q):
+            self.q_pin[self.idx] = q
+            out[n] = pin.computeCollisions(self.model, self.data, geom, self._gd_margin,
+                                           self.q_pin, True)
+        return out
+
     def clearance(self, Q: np.ndarray) -> np.ndarray:
         """Least signed distance [m] over the collision pairs (negative: penetration) of
         map-order configurations (n, nq): coal's distance query (GJK to convergence, EPA
@@ -654,6 +684,8 @@ class _Checker:
             return self.check_nsv_batch(Q, more[0], more[1], **kw)
         if what == "collides":
             return self.collides(Q)
+        if what == "collides_margin":
+            return self.collides_margin(Q)
         if what == "clearance":
             return self.clearance(Q)
         if what == "clearance_hulls":
@@ -1108,6 +1140,10 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
             for name, cells, q, Q, fin, take in plan:
                 col = np.zeros(len(cells), dtype=bool)
                 col[fin] = runner.run("collides", Q[fin], f"{name} collisions", progress)
+                near = np.zeros(len(cells), dtype=bool)
+                if min_clear > 0:  # every witness, not only the measured ones
+                    near[fin] = runner.run("collides_margin", Q[fin],
+                                           f"{name} min_clearance", progress)
                 stats = sm if name == "R_m" else so
                 stats.distance_candidates = len(fin)
                 stats.distance_measured = len(take)
@@ -1122,12 +1158,12 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
                                             progress)
                 dist_info["seconds"] += time.perf_counter() - t
                 stats.clearance = clearance_summary(dist[take])
-                for c, hit, d in zip(cells, col, dist, strict=True):
+                for c, hit, d, close in zip(cells, col, dist, near, strict=True):
                     v = verdicts[(name, c)]
                     measured = bool(np.isfinite(d))
                     if measured:
                         v.margins["clearance"] = float(d)
-                    low = measured and min_clear > 0 and d < min_clear
+                    low = bool(close) and not hit
                     stats.below_min_clearance += int(low)
                     pen = measured and d < -_PENETRATION_TOL
                     if not (hit or pen or low):
@@ -1143,8 +1179,9 @@ def recheck_witnesses(m: ReachMap, *, tol: float = 1e-9, dense_ring: int = 0,
                                      + ": " + (", ".join("/".join(p) for p in pairs) or "?"))
                         added += ("collision",)
                     if low:
-                        notes.append(f"clearance {d * 1e3:.3g} mm < min_clearance "
-                                     f"{min_clear * 1e3:.3g} mm")
+                        notes.append((f"clearance {d * 1e3:.3g} mm" if measured else
+                                      "closer") + f" than min_clearance {min_clear * 1e3:.3g} "
+                                     "mm (coal security margin)")
                         added += ("min_clearance",)
                     what = "; ".join(notes)
                     verdicts[(name, c)] = _Verdict(v.failed + added, v.margins,

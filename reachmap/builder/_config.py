@@ -218,7 +218,8 @@ class TurnConfig(_Checked):
     seeds: int = 2
     """... applied to this many distinct neighbour witnesses, both ways."""
     joint: int = 0
-    """The joint (index in joint_names); the arm's first: its base."""
+    """Which joint: the ``joint``-th revolute joint among those R_o solves over (0: a hand
+    camera's arm base, a head's pan joint)."""
     min_rad: float = 2.0
     """A branch switch turns ``joint`` by more than this [rad]."""
 

@@ -16,6 +16,7 @@ from reachmap.builder._layer_solvers import Solver, _Solvers
 from reachmap.builder._layers import _Layer
 from reachmap.builder._sampling import _Samples
 from reachmap.builder._seeds import _SampleSeeds
+from reachmap.model.kinematics import REVOLUTE
 from reachmap.model.robot import RobotModel
 
 MANIP, OBS = "manipulation", "observation"
@@ -80,6 +81,16 @@ class _Build:
                                 self.robot_o)
         if not self.obs:
             self.obs = [None] * len(self.radii)
+
+    def turn_joint(self) -> int | None:
+        """The joint the turn pass turns, an index into the robot's joints: the
+        ``turn.joint``-th revolute joint among those R_o solves over (the arm's base for a
+        hand camera, the pan joint of a head; None: none, a camera fixed to the body)."""
+        names = set(self.robot.map_joints(OBS))
+        rev = [k for k, n in enumerate(self.robot.joint_names)
+               if n in names and self.robot.chain.jtype[k] == REVOLUTE]
+        t = self.cfg.turn.joint
+        return rev[t] if 0 <= t < len(rev) else None
 
     # ----- the layers
     def layer(self, which: str, k: int) -> _Layer:

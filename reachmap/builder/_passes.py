@@ -196,19 +196,20 @@ class Turn(Pass):
     name = "turn"
 
     def enabled(self, b: _Build) -> bool:
-        return b.cfg.turn.offsets > 0
+        return b.cfg.turn.offsets > 0 and b.turn_joint() is not None
 
     def prepare(self, b: _Build) -> None:
         t = b.cfg.turn
         b.scratch["turn"] = _turn_offsets([b.layer(OBS, k) for k in range(len(b.radii))],
-                                          t.joint, t.min_rad, b.cfg.branch.min_rad, t.offsets)
+                                          b.turn_joint(), t.min_rad, b.cfg.branch.min_rad,
+                                          t.offsets)
 
     def seeds(self, b: _Build, w: _Open, step: Step) -> Iterator[Seeding]:
         turns, t = b.scratch["turn"], b.cfg.turn
         if len(turns) and t.seeds > 0:
             cells = w.flood.border()
             base = w.flood.neighbour_seeds(cells)[:, : t.seeds]
-            yield Seeding(cells, _turn_seeds(base, turns, t.joint, *b.lim_o), None,
+            yield Seeding(cells, _turn_seeds(base, turns, b.turn_joint(), *b.lim_o), None,
                           b.cfg.continuation.collision_retries)
 
 
