@@ -93,8 +93,8 @@ def cmd_demo(a: argparse.Namespace) -> int:
     path = Path(a.map) if a.map else DEFAULT_MAP_DIR / f"{DEFAULT_ROBOT}.h5"
     if not path.exists():  # a missing file only: an existing map is never rebuilt here
         status(f"{path} not found: building the default {DEFAULT_ROBOT} maps (1 cm cells, "
-               "r = 0.20..0.30 m; about 3 min on 2 cores with numba's cache warm, about "
-               "6 min the first time, when numba compiles the kernels)", narrate=True)
+               "r = 0.20..0.30 m; about 2.5-3 min on 2 cores with numba's cache warm, "
+               "about 4 min the first time, when numba compiles the kernels)", narrate=True)
         build_command_map(DEFAULT_ROBOT, path, quiet=False)
     t = time.perf_counter()
     status(f"loading the map {path} ({path.stat().st_size / 1e6:.0f} MB) ...", narrate=True)

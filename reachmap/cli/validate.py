@@ -245,10 +245,10 @@ def _validate_options(v: ReachmapParser) -> None:
     v.add_argument("--distance-samples", action=_One, type=distance_samples,
                    default=DEFAULT_DISTANCE_SAMPLES, metavar="N|all",
                    help="witnesses per map (random, --seed) whose coal signed distance is "
-                        "measured: the second opinion on collisions, the clearance "
-                        "distribution and the min_clearance check; every witness still "
-                        "gets the collision query (0: skip; all: every witness; default "
-                        "%(default)s)")
+                        "measured: the second opinion on collisions and the clearance "
+                        "distribution; every witness still gets the collision query and, "
+                        "when the task has a min_clearance, the check of it (0: skip; "
+                        "all: every witness; default %(default)s)")
     v.add_argument("--hulls", action=argparse.BooleanOptionalAction, default=True,
                    help="measure signed distances on the convex hulls of mesh geometry "
                         "first, the mesh itself only for pairs whose hull is within 1 mm "
