@@ -501,3 +501,16 @@ def test_cascade_carries_new_witnesses_of_another_branch_to_the_next_radius(othe
     np.testing.assert_array_equal(fl.layer.feasible, region0)
     np.testing.assert_allclose(fl.layer.q[6, 2], [3.6, 0.2])  # grown on the other branch
     np.testing.assert_allclose(fl.layer.q[2, 2], [0.2, 0.2])  # its own cells unchanged
+
+
+def test_progress_lines_give_no_estimate_before_five_percent():
+    """The first unit (forward sampling, and on a first build the compilation) says
+    nothing about the rest: no "left" estimate before 5 % of the work."""
+    from reachmap.builder.progress import ETA_FROM
+
+    costs = [1.0] + [10.0] * 10
+    _, lines = _fake_build(costs, [30.0] + [10.0] * 10)
+    first = lines[0]
+    assert "elapsed" in first and "left" not in first, first
+    assert all("left" in ln for ln in lines[1:-1])
+    assert ETA_FROM == 0.05

@@ -20,6 +20,9 @@ from typing import TextIO
 ProgressFn = Callable[[str, int, int, str], None]
 """``progress(stage, done, total, info)``: see the module docstring."""
 
+ETA_FROM = 0.05
+"""The line display gives a remaining-time estimate from this fraction of the work on."""
+
 UNITS_PER_SECOND = 10
 """Work units per estimated second of the default build."""
 
@@ -104,8 +107,8 @@ def progress_bar(stream: TextIO | None = None, tty: bool | None = None,
 
     def eta(done: int, total: int) -> str:
         el = clock() - state["t0"]
-        if done <= 0:
-            return f"{_clock(el)} elapsed"
+        if done <= 0 or done < ETA_FROM * total:  # too early to tell (the weights are of
+            return f"{_clock(el)} elapsed"  # the default robot; the first unit compiles)
         return f"{_clock(el)} elapsed, about {_clock(el * (total - done) / done)} left"
 
     def cb(stage: str, done: int, total: int, info: str) -> None:
