@@ -26,14 +26,27 @@ class RobotModelError(ReachmapError):
 class FrameNotFound(RobotModelError):
     """A frame name does not exist in the robot model.
 
-    The message lists the frames that do exist.
+    The message names the closest existing names first (``difflib``), then lists the
+    others, up to :attr:`SHOWN` names in all (``available`` holds every one).
     """
 
+    SHOWN = 40
+
     def __init__(self, name: str, available: Iterable[str], what: str = "frame") -> None:
+        import difflib
+
         self.name = name
-        self.available = sorted(set(available))
-        shown = ", ".join(self.available)
-        super().__init__(f"{what} {name!r} does not exist; valid names: {shown}")
+        self.available = sorted(set(available) - {"universe"})
+        close = difflib.get_close_matches(name, self.available, n=5, cutoff=0.5)
+        rest = [n for n in self.available if n not in close]
+        shown = rest[: max(0, self.SHOWN - len(close))]
+        more = len(rest) - len(shown)
+        parts = [f"{what} {name!r} does not exist"
+                 + (f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else "")]
+        if shown:
+            parts.append(("other names: " if close else "valid names: ") + ", ".join(shown)
+                         + (f" and {more} more" if more else ""))
+        super().__init__("; ".join(parts))
 
 
 class MapFormatError(ReachmapError):

@@ -312,3 +312,13 @@ def test_builtin_configs_round_trip_through_to_dict(spot_source):
     assert set(cfg.to_dict()) == {"name", "urdf", "body_height", "arm_mount", "tool_frame",
                                   "tool_axis", "camera_frame", "camera", "task",
                                   "locked_joints", "description"}
+
+
+def test_unknown_frame_suggests_close_names_and_caps_the_list():
+    names = ["torch_tip", "camera_optical", "universe"] + [f"link{i:03d}" for i in range(200)]
+    msg = str(FrameNotFound("torch_tipp", names))
+    assert msg.startswith("frame 'torch_tipp' does not exist (did you mean 'torch_tip'?)")
+    assert "universe" not in msg and "\n" not in msg
+    assert msg.endswith(f"and {202 - FrameNotFound.SHOWN} more")  # 202 names, 1 suggested
+    assert len(msg) < 600
+    assert str(FrameNotFound("zzz", ["a", "b"])) == "frame 'zzz' does not exist; valid names: a, b"
