@@ -549,17 +549,7 @@ class _Checker:
         if self.robot.margin <= 0.0 or len(geom.collisionPairs) == 0:
             return out
         if getattr(self, "_gd_margin", None) is None:
-            import warnings
-
-            gd = self._contacts(pin.GeometryData(geom))
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                for req, m in zip(gd.collisionRequests, self.robot.pair_margins(),
-                                  strict=True):
-                    req.enable_cached_gjk_guess = False
-                    if m > 0.0:
-                        req.security_margin = float(m)
-            self._gd_margin = gd
+            self._gd_margin = self._cold_gdata(self.robot.pair_margins())
         for n, q in enumerate(Q):
             self.q_pin[self.idx] = q
             out[n] = pin.computeCollisions(self.model, self.data, geom, self._gd_margin,
@@ -705,18 +695,25 @@ class _Checker:
         """A GeometryData without GJK warm start and with contacts, or None if coal
         cannot switch the warm start off."""
         if getattr(self, "_gd", False) is False:
-            import warnings
-
-            gd = self._contacts(pin.GeometryData(self.robot.geom))
             try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", DeprecationWarning)
-                    for req in gd.collisionRequests:
-                        req.enable_cached_gjk_guess = False
-                self._gd = gd
+                self._gd = self._cold_gdata()
             except AttributeError:  # pragma: no cover - other coal versions
                 self._gd = None
         return self._gd
+
+    def _cold_gdata(self, margins: np.ndarray | None = None) -> pin.GeometryData:
+        """A GeometryData with contacts on and the GJK warm start off in every request,
+        and, with ``margins`` (npairs,) [m], those security margins (0: none)."""
+        import warnings
+
+        gd = self._contacts(pin.GeometryData(self.robot.geom))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for k, req in enumerate(gd.collisionRequests):
+                req.enable_cached_gjk_guess = False
+                if margins is not None and margins[k] > 0.0:
+                    req.security_margin = float(margins[k])
+        return gd
 
     @staticmethod
     def _contacts(gd: pin.GeometryData) -> pin.GeometryData:

@@ -99,8 +99,7 @@ def _sample_forward(robot: RobotModel, cfg: BuildConfig) -> _Samples:
         return _split_samples(robot, rm, ro, cfg, Q)
     hit_m, P = _tool_hits(robot, Q)
     use_o, G, Tc = _camera_hits(robot, Q, float(radii[0]))
-    n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
-    n_lead = max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
+    n_restarts, n_lead = _lead_counts(cfg)
     free = _free_samples(robot.collides if cfg.collision else None, Q, hit_m | use_o, n_lead)
     lead = Q[np.nonzero(free)[0][:n_lead]]
     restarts = lead[:n_restarts].copy()
@@ -108,6 +107,13 @@ def _sample_forward(robot: RobotModel, cfg: BuildConfig) -> _Samples:
                     Qo=Q[use_o & free], Tk=Tc[use_o & free], lead_m=lead,
                     restarts_m=restarts, lead_o=lead, restarts_o=restarts,
                     n_free=int(free.sum()))
+
+
+def _lead_counts(cfg: BuildConfig) -> tuple[int, int]:
+    """(random restarts, leading collision-free samples) the build's floods take from the
+    forward samples."""
+    n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
+    return n_restarts, max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
 
 
 def _tool_hits(robot: RobotModel, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,8 +158,7 @@ def _split_samples(robot: RobotModel, rm: RobotModel, ro: RobotModel, cfg: Build
     Qo = np.clip(Q, ro.chain.lower, ro.chain.upper)
     hit_m, P = _tool_hits(rm, Qm)
     use_o, G, Tc = _camera_hits(ro, Qo, float(cfg.grid.radii[0]))
-    n_restarts = max(cfg.manip.restarts, cfg.obs.restarts, cfg.obs.restarts_next)
-    n_lead = max(n_restarts, cfg.manip.closure_restarts, cfg.obs.closure_restarts)
+    n_restarts, n_lead = _lead_counts(cfg)
     coll = robot.collides if cfg.collision else None
     free_m = _free_samples(coll, Qm, hit_m, n_lead)
     free_o = _free_samples(coll, Qo, use_o, n_lead)

@@ -29,7 +29,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -86,7 +85,6 @@ class Warmup:
                  cold: dict[str, bool] | None = None) -> None:
         self.proc = proc
         self.cold = dict.fromkeys(COMPILE_SECONDS, False) if cold is None else cold
-        self.seconds_waited = 0.0
 
     def compile_seconds(self) -> dict[str, float]:
         """Estimated seconds [s] the build itself spends compiling each family: the
@@ -105,13 +103,11 @@ class Warmup:
         After ``timeout`` seconds it is stopped (the build then compiles them itself)."""
         if self.proc is None:
             return False
-        t0 = time.perf_counter()
         try:
             rc = self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             self.stop()
             rc = -1
-        self.seconds_waited += time.perf_counter() - t0
         self.proc = None
         return rc == 0
 

@@ -229,33 +229,22 @@ class RobotModel:
         prim = (coal.Box, coal.Cylinder, coal.Sphere, coal.Capsule, coal.Cone, coal.Ellipsoid)
         return any(not isinstance(o.geometry, prim) for o in self.geom.geometryObjects)
 
-    def clearance(self, Q: np.ndarray, budget_s: float | None = None) -> np.ndarray:
+    def clearance(self, Q: np.ndarray) -> np.ndarray:
         """Least signed distance [m] over the collision pairs (negative: penetration) of
-        each configuration, by coal's distance queries (GJK/EPA, exact on meshes too).
+        each configuration, by coal's distance queries (GJK/EPA, exact on meshes too:
+        up to a second per configuration there).
 
         Args:
             Q: configurations [rad], shape (n, nq).
-            budget_s: stop after this many seconds (mesh geometry costs up to a second
-                per configuration); the configurations not reached get NaN.
 
         Returns:
-            float, shape (n,).
+            float, shape (n,) (inf without collision pairs).
         """
-        import time
-
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
-        out = np.full(len(Q), np.nan)
         if len(self.geom.collisionPairs) == 0:
-            out[:] = np.inf
-            return out
+            return np.full(len(Q), np.inf)
         data, gdata = self.model.createData(), pin.GeometryData(self.geom)
-        t0 = time.perf_counter()
-        for n, q in enumerate(Q):
-            pin.computeDistances(self.model, data, self.geom, gdata, q)
-            out[n] = min(r.min_distance for r in gdata.distanceResults)
-            if budget_s is not None and time.perf_counter() - t0 > budget_s:
-                break
-        return out
+        return np.array([_distances(self.model, self.geom, data, gdata, q).min() for q in Q])
 
     def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
         """Names of the geometry pairs in collision at q (for diagnostics)."""
@@ -312,7 +301,13 @@ def geometry_data(geom: pin.GeometryModel, margin: float | np.ndarray = 0.0
 def pair_distances(model: pin.Model, geom: pin.GeometryModel, q: np.ndarray) -> np.ndarray:
     """coal's distance [m] of every collision pair at configuration q (negative:
     penetration), (npairs,)."""
-    data, gdata = model.createData(), pin.GeometryData(geom)
+    return _distances(model, geom, model.createData(), pin.GeometryData(geom), q)
+
+
+def _distances(model: pin.Model, geom: pin.GeometryModel, data: pin.Data,
+               gdata: pin.GeometryData, q: np.ndarray) -> np.ndarray:
+    """:func:`pair_distances` with the caller's Data and GeometryData (reused over many
+    configurations)."""
     pin.computeDistances(model, data, geom, gdata, np.asarray(q, dtype=float))
     return np.array([r.min_distance for r in gdata.distanceResults], dtype=float)
 
