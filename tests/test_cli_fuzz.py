@@ -108,6 +108,12 @@ KINDS: dict[tuple[str, str], str] = {
     ("build", "--seed"): "nonneg_int",
     ("build", "--samples"): "pos_int",
     ("build", "--floods"): "pos_int",
+    ("build", "--target-heights"): "heights",
+    ("build", "--workers"): "pos_int",
+    ("classify", "--height"): "float",
+    ("plan", "--height"): "float",
+    ("prob", "--height"): "float",
+    ("simulate", "--height"): "float",
     ("classify", "--r"): "pos_float",
     ("classify", "--offset"): "tuple2",
     ("validate", "--samples"): "nonneg_int",
@@ -118,12 +124,12 @@ KINDS: dict[tuple[str, str], str] = {
     ("validate", "--distance-samples"): "nonneg_int_or_all",
     ("plan", "--start"): "tuple3",
     ("plan", "--end"): "tuple3",
-    ("plan", "--troi"): "tuple3_pos_last",
+    ("plan", "--troi"): "troi",
     ("plan", "--gamma"): "nonneg_float",
     ("plan", "--beta"): "nonneg_float",
     ("plan", "--sigma2"): "pos_float",
     ("prob", "--body"): "tuple3",
-    ("prob", "--troi"): "tuple3_pos_last",
+    ("prob", "--troi"): "troi",
     ("prob", "--gamma"): "nonneg_float",
     ("prob", "--beta"): "nonneg_float",
     ("prob", "--sigma2"): "pos_float",
@@ -175,6 +181,16 @@ def must_reject(kind: str, s: str) -> bool:
     """The contract: True when ``s`` is not a valid value of this kind."""
     if kind == "nonneg_int_or_all":
         return s.strip().lower() != "all" and must_reject("nonneg_int", s)
+    if kind == "troi":  # x,y,r or x,y,r,h: finite, r > 0
+        v = _floats(s)
+        return v is None or len(v) not in (3, 4) or not all(math.isfinite(x) for x in v) \
+            or v[2] <= 0
+    if kind == "heights":  # comma-separated, finite, within +-2 m, 0.01 m apart
+        v = _floats(s) if s.strip() else None
+        if v is None or not all(math.isfinite(x) and abs(x) <= 2.0 for x in v):
+            return True
+        v.sort()
+        return any(b - a < 0.01 for a, b in zip(v, v[1:], strict=False))
     if kind.startswith("tuple"):
         k = int(kind[5])
         v = _floats(s)
@@ -220,6 +236,11 @@ def _number_text() -> st.SearchStrategy[str]:
 
 
 def _value(kind: str) -> st.SearchStrategy[str]:
+    if kind in ("troi", "heights"):  # lists of numbers of any length
+        return st.one_of(_number_text(),
+                         st.lists(_number_text(), min_size=0, max_size=6).map(",".join),
+                         st.lists(st.floats(-5, 5).map(repr), min_size=0, max_size=6).map(
+                             ",".join))
     if not kind.startswith("tuple"):
         return _number_text()
     k = int(kind[5])
@@ -349,7 +370,7 @@ def test_valid_values_still_parse():
     good = {"pos_float": "0.25", "nonneg_float": "0", "float": "-1", "nonneg_int": "0",
             "pos_int": "3", "tuple2": "0.1,-0.2", "tuple3": "1,-2,0.5",
             "tuple3_pos_last": "1,1,0.25", "tuple4_nonneg": "0.3,1,0.5,1.2",
-            "nonneg_int_or_all": "all"}
+            "nonneg_int_or_all": "all", "troi": "1,1,0.25,0.1", "heights": "-0.1,0,0.15"}
     for cmd, opt in _fuzz_targets():
         v = good[KINDS[(cmd, opt)]]
         assert not must_reject(KINDS[(cmd, opt)], v)

@@ -60,6 +60,8 @@ LAYERS = {
     "io": {"maps", "errors", "config"},
     "analysis": {"model", "constraints", "ik", "io", "maps", "config", "errors", "runtime"},
     "planning": {"maps", "errors", "config", "runtime", "analysis", "io", "model", "ik"},
+    "sweep": {"model", "builder", "analysis", "planning", "io", "maps", "config", "errors",
+              "runtime"},
 }
 
 

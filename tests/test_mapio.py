@@ -46,11 +46,13 @@ ARRAYS = [
     "/observation/q",
     "/observation/quality",
     "/observation/moving",
+    "/target_heights",
 ]
 TEXTS = ["/robot/urdf", "/robot/toml"]
 ROOT_ATTRS = [
     "schema_version", "robot", "robot_sha256", "config_json", "created_utc",
     "reachmap_version", "collision_checked", "frame", "units", "attrs_sha256",
+    "target_height",
 ]
 URDF = "<robot name='tiny'>\n  <link name='base_link'/> <!-- ü -->\n</robot>\n"
 TOML = "name = 'tiny'\narm_mount = 'base_link'\n"
@@ -226,7 +228,8 @@ def test_layout_is_self_describing(saved):
         for obj in (f, *(f[n] for n in ARRAYS + TEXTS)):
             for k in obj.attrs:
                 v = obj.attrs[k]
-                assert isinstance(v, (str, np.integer)), (obj.name, k, type(v))
+                assert isinstance(v, (str, np.integer)) or (
+                    k == "target_height" and isinstance(v, np.floating)), (obj.name, k, type(v))
 
 
 def test_robot_sha256_definition():

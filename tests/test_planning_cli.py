@@ -27,7 +27,8 @@ def fake_mapio(monkeypatch: pytest.MonkeyPatch) -> None:
     mod = types.ModuleType("reachmap.io.hdf5")
     rmap = synthetic_reach_map(0.02)
 
-    def load_map(path: str, *, expected_sha256: str | None = None, force: bool = False,
+    def load_map(path: str, height: float | None = None, *,
+                 expected_sha256: str | None = None, force: bool = False,
                  witnesses: bool = True):  # noqa: ANN202
         if path == "other-robot.h5":
             raise MapMismatchError("map was built for robot 'x', not 'synthetic'")

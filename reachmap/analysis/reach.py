@@ -84,7 +84,9 @@ def epmc_verifier(robot: RobotModel, reach_map: ReachMap | None = None, **kw) ->
 
 
 def robot_model_from_map(m: ReachMap) -> RobotModel:
-    """The robot model a map was built from, rebuilt from its stored URDF and TOML texts."""
+    """The robot model a map was built from, rebuilt from its stored URDF and TOML texts at
+    the map's target height."""
     from reachmap.model.registry import robot_from_texts
 
-    return robot_from_texts(m.urdf_text, m.toml_text, where=f"map of {m.robot}")
+    return robot_from_texts(m.urdf_text, m.toml_text, where=f"map of {m.robot}",
+                            target_height=float(m.target_height))

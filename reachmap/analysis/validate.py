@@ -417,8 +417,10 @@ class _Checker:
     def __init__(self, m: ReachMap, tol: float = 1e-9) -> None:
         self.map = m
         self.tol = float(tol)
+        # at the map's target height: B on the target plane, the ground slab under the feet
         self.robot: RobotModel = robot_from_texts(m.urdf_text, m.toml_text,
-                                                  where=f"map of {m.robot} (/robot/toml)")
+                                                  where=f"map of {m.robot} (/robot/toml)",
+                                                  target_height=float(m.target_height))
         cfg = self.robot.config
         model = self.robot.model
         self.model = model
@@ -441,7 +443,9 @@ class _Checker:
         self.idx = np.asarray(idx, dtype=np.int64)
         self.lower = np.asarray(model.lowerPositionLimit, dtype=float)[self.idx]
         self.upper = np.asarray(model.upperPositionLimit, dtype=float)[self.idx]
-        self.T_B_root = pin.SE3(np.eye(3), np.array([0.0, 0.0, float(cfg.body_height)]))
+        # the root above the target plane (z = 0 of B): body_height - target_height
+        self.T_B_root = pin.SE3(np.eye(3), np.array(
+            [0.0, 0.0, float(cfg.body_height) - float(m.target_height)]))
         self.fid_tool = self._frame(cfg.tool_frame)
         self.fid_cam = self._frame(cfg.camera_frame)
         a = np.asarray(cfg.tool_axis, dtype=float)
@@ -473,8 +477,8 @@ class _Checker:
         (other shapes than boxes by their bounding boxes,
         :func:`reachmap.model.robot.bounding_box`).
 
-        Boxes whose top is at or below the ground (a ground slab) are left out: they
-        cannot hide the ground.
+        Boxes whose top is at or below the ground the body stands on (a ground slab; z =
+        -target_height in B) are left out: they cannot hide the targets.
         """
         from reachmap.model.robot import bounding_box
 
@@ -482,13 +486,14 @@ class _Checker:
         gdata = pin.GeometryData(geom)
         pin.updateGeometryPlacements(self.model, self.data, geom, gdata,
                                      pin.neutral(self.model))
+        ground = -float(self.map.target_height)  # z of the ground in B
         Ts, halves = [], []
         for g, o in enumerate(geom.geometryObjects):
             if o.parentJoint == 0:
                 centre, half = bounding_box(o.geometry)
                 T = (self.T_B_root * gdata.oMg[g]).homogeneous
                 T[:3, 3] += T[:3, :3] @ centre
-                if T[2, 3] + np.abs(T[2, :3]) @ half <= 1e-9:
+                if T[2, 3] + np.abs(T[2, :3]) @ half <= ground + 1e-9:
                     continue  # entirely below the ground (a ground slab): cannot occlude
                 Ts.append(T)
                 halves.append(half)

@@ -7,13 +7,12 @@ What ``reachmap build`` and :func:`reachmap.examples.load_or_build_map` both do 
 from __future__ import annotations
 
 import os
-import shutil
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from reachmap.builder._config import BuildConfig
-from reachmap.maps import ReachMap
 
 if TYPE_CHECKING:  # pragma: no cover
     from reachmap.model.registry import RobotSource
@@ -26,47 +25,57 @@ def checkpoint_dir(path: Path) -> Path:
 
 def build_map_file(src: RobotSource, path: str | os.PathLike[str],
                    cfg: BuildConfig | None = None, *, progress: bool = True,
-                   overwrite: bool = False, check: bool = True) -> ReachMap:
-    """Build the maps of ``src`` and save them at ``path``; returns the map.
+                   overwrite: bool = False, check: bool = True,
+                   heights: Sequence[float] = (0.0,), client: Any = None) -> Any:
+    """Build the maps of ``src`` and save them at ``path``; returns the map (a
+    :class:`~reachmap.maps.ReachMap`, or a :class:`~reachmap.maps.MapStack` for several
+    heights).
 
     First the robot is checked (:func:`reachmap.model.check.check_robot`, what ``reachmap
     robot check`` prints): an error (a missing frame, an unlisted joint, body geometry
     below the ground) raises before anything is built, and each warning is printed on
-    stderr. The build checkpoints every layer in ``PATH.partial`` (:func:`checkpoint_dir`): a build
-    stopped part-way and started again with the same robot and config resumes there. The
-    map is written atomically (:func:`reachmap.io.save_map`: a reader sees the old file or
-    the new one, never a partial one), then the checkpoints are removed. Nothing is
-    written at ``path`` when the build fails or is interrupted.
+    stderr. The build checkpoints every layer in ``PATH.partial`` (:func:`checkpoint_dir`):
+    a build stopped part-way and started again with the same robot and config resumes
+    there. The map is written atomically (:func:`reachmap.io.save_map`: a reader sees the
+    old file or the new one, never a partial one), then the checkpoints are removed.
+    Nothing is written at ``path`` when the build fails or is interrupted.
 
     Args:
         src: the robot's texts (:func:`reachmap.model.registry.read_robot`).
         path: the ``.h5`` file to write.
         cfg: build parameters (default ``BuildConfig()``).
         progress: show the progress bar on stderr (one line per layer and pass when
-            stderr is not a terminal).
-        overwrite: replace an existing file at ``path`` (otherwise refused by
-            :func:`~reachmap.io.save_map` before anything is replaced).
+            stderr is not a terminal; on a cluster one line per finished part).
+        overwrite: replace an existing file at ``path`` (otherwise refused before the
+            build starts).
         check: check the robot first (see above).
+        heights: target heights [m] above the ground, one map layer each (default: the
+            ground only, a one-layer file).
+        client: a ``dask.distributed.Client`` whose workers build the parts
+            (:mod:`reachmap.builder.jobs`; the same map bit for bit), or None: here.
+
+    Raises:
+        InputError: ``path`` exists and ``overwrite`` is False.
     """
-    import reachmap.builder as builder  # looked up now: tests replace build_maps
-    from reachmap.builder.progress import progress_bar
-    from reachmap.io.hdf5 import save_map
+    from reachmap.builder.jobs import BuildJob, _build_serial, run_jobs
+    from reachmap.errors import InputError
     from reachmap.model import registry
     from reachmap.model.check import check_robot
 
     p = Path(os.fspath(path))
-    ckpt = checkpoint_dir(p)
-    model = registry.load_robot(src)
+    if p.exists() and not overwrite:
+        raise InputError(f"{p} exists: give overwrite=True (reachmap build --out replaces "
+                         "it) or another path")
+    job = BuildJob.from_source(src, BuildConfig() if cfg is None else cfg, heights)
     if check:
+        model = registry.load_robot(src)
         for w in check_robot(src, model).warnings:
             print(f"reachmap: warning: {w}", file=sys.stderr)
-    cb, close = progress_bar() if progress else (None, lambda: None)
-    try:
-        m = builder.build_maps(model, src.urdf_text, src.toml_text, src.sha256,
-                               BuildConfig() if cfg is None else cfg, progress=cb,
-                               checkpoint_dir=ckpt)
-    finally:
-        close()
-    save_map(m, p, overwrite=overwrite)
-    shutil.rmtree(ckpt, ignore_errors=True)
-    return m
+    if client is None:
+        return _build_serial(job, p, progress)
+    run_jobs([job], [p], client=client, overwrite=True, progress=progress, keep_going=False,
+             check=False)
+    from reachmap.io.hdf5 import load_stack
+
+    stack = load_stack(p)
+    return stack.layers[0] if len(stack.layers) == 1 else stack

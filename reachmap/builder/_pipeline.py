@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -265,11 +265,37 @@ def _build_floods(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha25
     return m
 
 
-def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
-               cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
-               pipeline: Sequence[Stage], warm: Warmup | None = None) -> ReachMap:
-    """One build (one flood) of both maps: :func:`build_maps` with ``cfg.floods`` = 1."""
-    t_start = time.perf_counter()
+@dataclass
+class MapPart:
+    """One map's share of a build: R_m, or R_o over every radius, with the grid and the
+    statistics its stages recorded. What a worker sends back (arrays, numbers, a dict of
+    statistics): :func:`build_part` makes one, :func:`assemble_parts` joins two into a
+    :class:`~reachmap.maps.ReachMap`, exactly as :func:`build_maps` would have.
+
+    Attributes:
+        which: ``"manipulation"`` or ``"observation"``.
+        x, y: cell centres [m], (nx,), (ny,).
+        signs: joint signs that mirror a configuration (nq,), or None (asymmetric arm).
+        forward_samples: collision-free forward samples of the build.
+        layers: the map's layers: one for R_m, one per TROI radius for R_o.
+        stages: per stage of this map, in pipeline order, its statistics.
+        seconds: wall time of the part [s] (sampling included).
+    """
+
+    which: str
+    x: np.ndarray
+    y: np.ndarray
+    signs: np.ndarray | None
+    forward_samples: int
+    layers: list[_Layer]
+    stages: list[dict[str, Any]] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def _prepare(robot: RobotModel, cfg: BuildConfig, pipeline: Sequence[Stage]
+             ) -> tuple[_Build, dict[str, Any]]:
+    """The forward sampling and the grid of a build: its shared state, and the meta record
+    that names its checkpoints (the same for a whole build and for each of its parts)."""
     samples = _sample_forward(robot, cfg)
     # left-right symmetry of the arm: the signs that mirror a configuration (None: none)
     # (a symmetric arm gets a grid symmetric about y = 0, with or without the mirror pass)
@@ -277,15 +303,75 @@ def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
     x, y = _grid_axes(robot, cfg, samples, signs is not None)
     jm = mirror_index(y) if signs is not None and cfg.mirror else None
     b = _Build(robot, cfg, samples, x, y, signs, jm, _free_cache(robot, cfg))
-    meta = {"robot_sha256": robot_sha256, "build": cfg.to_dict(), "x0": float(x[0]),
+    meta = {"robot_sha256": "", "build": cfg.to_dict(), "x0": float(x[0]),
             "y0": float(y[0]), "shape": list(b.shape), "reachmap_version": __version__,
             "pipeline": [s.describe() for s in pipeline]}
+    if robot.target_height != 0.0:  # (absent at h = 0: old checkpoints stay valid)
+        meta["target_height"] = robot.target_height
+    return b, meta
+
+
+def _part(b: _Build, which: str, stages: list[dict[str, Any]], seconds: float) -> MapPart:
+    lays = [b.layer(MANIP, 0)] if which == MANIP else [b.layer(OBS, k)
+                                                        for k in range(len(b.radii))]
+    return MapPart(which, b.x, b.y, b.signs, b.samples.n_free, lays, stages, seconds)
+
+
+def _build_one(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+               cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
+               pipeline: Sequence[Stage], warm: Warmup | None = None) -> ReachMap:
+    """One build (one flood) of both maps: :func:`build_maps` with ``cfg.floods`` = 1."""
+    t_start = time.perf_counter()
+    b, meta = _prepare(robot, cfg, pipeline)
+    meta["robot_sha256"] = robot_sha256
     ck = _Checkpoints(checkpoint_dir, meta, b.shape, b.nq)
     rep.start(_stage_steps(b, pipeline, None if warm is None else warm.compile_seconds()))
-    rep.done("forward sampling", f"{samples.n_free} collision-free samples")
+    rep.done("forward sampling", f"{b.samples.n_free} collision-free samples")
     stages = [_run_stage(b, stage, ck, rep, warm) for stage in pipeline]
-    return _assemble(b, urdf_text, toml_text, robot_sha256, stages, pipeline,
-                     time.perf_counter() - t_start)
+    seconds = time.perf_counter() - t_start
+    parts = {w: _part(b, w, [st for st, s in zip(stages, pipeline, strict=True) if s.map == w],
+                      seconds) for w in (MANIP, OBS)}
+    return assemble_parts(robot, urdf_text, toml_text, robot_sha256, cfg, parts, pipeline,
+                          seconds)
+
+
+def build_part(robot: RobotModel, robot_sha256: str, cfg: BuildConfig, which: str, *,
+               progress: ProgressFn | None = None,
+               checkpoint_dir: str | os.PathLike | None = None,
+               pipeline: Sequence[Stage] = DEFAULT_PIPELINE) -> MapPart:
+    """Build one map of ``robot`` (one flood: ``cfg.floods`` is ignored): the forward
+    sampling and the grid, then only the stages of ``pipeline`` that work on map
+    ``which``. The stages of R_m and R_o share nothing but the sampling and the grid (each
+    recomputes them: the same, the build being deterministic), so the two parts of a
+    build run anywhere, in any order, and :func:`assemble_parts` makes of them the map
+    that :func:`build_maps` makes. Checkpoints are those of :func:`build_maps` (the same
+    names and meta record): a part resumes from a whole build's folder and vice versa.
+
+    Args:
+        robot: the robot model (built at the target height of the map).
+        robot_sha256: the hash of its texts (names the checkpoints' build).
+        cfg: build parameters.
+        which: ``"manipulation"`` or ``"observation"``.
+        progress, checkpoint_dir, pipeline: as for :func:`build_maps`.
+
+    Raises:
+        ConfigError: ``which`` is neither map, or the pipeline is malformed.
+    """
+    if which not in (MANIP, OBS):
+        raise ConfigError(f"which: must be {MANIP!r} or {OBS!r}, got {which!r}")
+    configure()
+    _check_pipeline(pipeline)
+    t_start = time.perf_counter()
+    rep = _Reporter(progress)
+    b, meta = _prepare(robot, replace(cfg, floods=1), pipeline)
+    meta["robot_sha256"] = robot_sha256
+    ck = _Checkpoints(checkpoint_dir, meta, b.shape, b.nq)
+    mine = [s for s in pipeline if s.map == which]
+    rep.start(_stage_steps(b, mine))
+    rep.done("forward sampling", f"{b.samples.n_free} collision-free samples")
+    stages = [_run_stage(b, stage, ck, rep) for stage in mine]
+    rep.finish(which, "done")
+    return _part(b, which, stages, time.perf_counter() - t_start)
 
 
 CLEARANCE_SAMPLES = 2000
@@ -312,13 +398,36 @@ def _moving(robot: RobotModel, which: str) -> np.ndarray:
     return np.array([n in names for n in robot.joint_names], dtype=bool)
 
 
-def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
-              stages: list[dict[str, Any]], pipeline: Sequence[Stage], seconds: float
-              ) -> ReachMap:
-    """The map record of a finished build, its config and statistics."""
-    robot, cfg, x, y = b.robot, b.cfg, b.x, b.y
-    lay_m = b.layer(MANIP, 0)
-    layers_o = [b.layer(OBS, k) for k in range(len(b.radii))]
+def assemble_parts(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
+                   cfg: BuildConfig, parts: dict[str, MapPart], pipeline: Sequence[Stage],
+                   seconds: float) -> ReachMap:
+    """The map record of a finished build from its two parts (:func:`build_part`, or the
+    parts of one :func:`build_maps` flood): its config and statistics.
+
+    Args:
+        robot: the robot model the parts were built with (its target height is the map's).
+        urdf_text, toml_text, robot_sha256: the robot's texts and their hash (stored).
+        cfg: the build parameters of the parts.
+        parts: ``{"manipulation": part, "observation": part}`` on one grid.
+        pipeline: the stages that made them.
+        seconds: the build's wall time [s] (recorded as ``extra["seconds_total"]``).
+
+    Raises:
+        MapFormatError: parts missing, or built on different grids.
+    """
+    from reachmap.errors import MapFormatError
+
+    if set(parts) != {MANIP, OBS}:
+        raise MapFormatError(f"a map needs parts {MANIP!r} and {OBS!r}, got {sorted(parts)}")
+    pm, po = parts[MANIP], parts[OBS]
+    if not (np.array_equal(pm.x, po.x) and np.array_equal(pm.y, po.y)):
+        raise MapFormatError("the R_m and R_o parts were built on different grids")
+    x, y = pm.x, pm.y
+    radii = cfg.grid.radii
+    lay_m = pm.layers[0]
+    layers_o = po.layers
+    names = [s.name for s in pipeline]
+    stages = sorted(pm.stages + po.stages, key=lambda st: names.index(st["stage"]))
 
     def finish(lay: _Layer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         qual = np.where(lay.feasible, lay.quality, np.nan)
@@ -349,11 +458,11 @@ def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
         "seconds_closure_observation": [lay.seconds_closure for lay in layers_o],
         "solves_manipulation": lay_m.solves,
         "solves_observation": [lay.solves for lay in layers_o],
-        "forward_samples": b.samples.n_free,
+        "forward_samples": pm.forward_samples,
         "cascade_observation": cascade,  # time [s] and R_o cells the cascade added
         "pipeline": [s.describe() for s in pipeline],
         "stages": stages,  # per stage: time [s] (and per layer), cells added (per pass)
-        "mirror_signs": None if b.signs is None else [int(v) for v in b.signs],
+        "mirror_signs": None if pm.signs is None else [int(v) for v in pm.signs],
         "feasible_touches_grid_border": border,
         "extent": [float(x[0]), float(x[-1]), float(y[0]), float(y[-1])],
         "quality_definition": {
@@ -370,9 +479,10 @@ def _assemble(b: _Build, urdf_text: str, toml_text: str, robot_sha256: str,
         toml_text=toml_text, config=config, joint_names=robot.joint_names,
         manipulation=ManipulationMap(x=x.copy(), y=y.copy(), feasible=fm, q=qm, quality=qualm,
                                      moving=_moving(robot, MANIP)),
-        observation=ObservationMap(x=x.copy(), y=y.copy(), r=b.radii.copy(), feasible=fo,
+        observation=ObservationMap(x=x.copy(), y=y.copy(), r=radii.copy(), feasible=fo,
                                    q=qo, quality=qualo, moving=_moving(robot, OBS)),
         collision_checked=cfg.collision,
         created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         reachmap_version=__version__, schema_version=SCHEMA_VERSION, extra=extra,
+        target_height=robot.target_height,
     )

@@ -78,6 +78,8 @@ def merge_maps(maps: Sequence[ReachMap]) -> ReachMap:
             what = "moving joints (the chains each map solves over)"
         elif b.collision_checked != a.collision_checked:
             what = "collision settings (one was built with --no-collision)"
+        elif b.target_height != a.target_height:
+            what = "target heights"
         elif not np.array_equal(b.observation.r, a.observation.r):
             what = "TROI radii"
         elif not all(np.array_equal(u, v) for u, v in (

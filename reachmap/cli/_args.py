@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,6 +21,16 @@ from typing import Any
 from reachmap.errors import InputError
 
 DEFAULT_MAP_DIR = Path("maps")
+
+NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+"""What argparse should take for a value, not an option: ``-1.5,0,0``, ``-.1``."""
+
+
+def allow_negative_values(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Let values such as ``-1.5,0,0`` or ``-0.10,0,0.15`` follow an option (argparse would
+    take them for an option; ``--opt=-1.5,0,0`` works in any case); returns ``p``."""
+    p._negative_number_matcher = NEGATIVE_VALUE  # type: ignore[attr-defined]
+    return p
 
 
 class ReachmapParser(argparse.ArgumentParser):

@@ -21,7 +21,7 @@ from reachmap.cli._args import ReachmapParser, one_line
 from reachmap.errors import InfeasibleProblem, ReachmapError
 
 # the command modules, in the order of ``reachmap --help``
-COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot", "robot")
+COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot", "robot", "sweep")
 
 
 def get_argument_parser() -> argparse.ArgumentParser:

@@ -16,6 +16,7 @@ from typing import Any
 from reachmap.cli._args import (
     DEFAULT_MAP_DIR,
     ReachmapParser,
+    allow_negative_values,
     nonneg_int,
     positive_float,
     positive_int,
@@ -30,8 +31,11 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
                    collision: bool = True, seed: int | None = None,
                    samples: int | None = None, r_min: float | None = None,
                    r_max: float | None = None, r_step: float | None = None,
-                   progress: bool = True, quiet: bool = False, floods: int | None = None):
-    """Build and save a map (the work behind ``reachmap build``); returns the ReachMap.
+                   progress: bool = True, quiet: bool = False, floods: int | None = None,
+                   heights: tuple[float, ...] = (0.0,), workers: int | None = None,
+                   scheduler: str | None = None):
+    """Build and save a map (the work behind ``reachmap build``); returns the ReachMap
+    (a MapStack for several target heights).
 
     Args:
         robot: a built-in robot name or a ``PATH.toml``.
@@ -43,8 +47,14 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
             (``seed``, ``n_samples``, ``floods``).
         progress: show the build's progress bar.
         quiet: do not print the final "wrote ..." line.
+        heights: target heights [m] above the ground (one map layer each).
+        workers, scheduler: build on a local Dask cluster of that many workers, or on the
+            cluster of that scheduler (:func:`reachmap.builder.distributed.open_client`);
+            neither: in this process.
     """
     from reachmap.builder import BuildConfig, build_map_file
+    from reachmap.builder.distributed import open_client
+    from reachmap.builder.jobs import check_heights
     from reachmap.config import GridConfig
     from reachmap.model.registry import read_robot
 
@@ -56,13 +66,17 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
     seed, samples, floods = (
         record_default(BuildConfig, k) if v is None else v
         for k, v in (("seed", seed), ("n_samples", samples), ("floods", floods)))
+    heights = check_heights(heights)
     src = read_robot(robot)
     cfg = BuildConfig(grid=GridConfig(resolution=resolution, r_min=r_min, r_max=r_max,
                                       r_step=r_step), collision=collision, seed=seed,
                       n_samples=samples, floods=floods)
-    m = build_map_file(src, out, cfg, progress=progress, overwrite=True)
+    t = time.perf_counter()
+    with open_client(workers, scheduler) as client:
+        m = build_map_file(src, out, cfg, progress=progress, overwrite=True, heights=heights,
+                           client=client)
     if not quiet:
-        print(f"wrote {out} in {m.extra['seconds_total']:.1f} s")
+        print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
     return m
 
 
@@ -78,9 +92,27 @@ def cmd_build(a: argparse.Namespace) -> int:
         raise InputError("--out: empty path")
     m = build_command_map(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
                        a.r_min, a.r_max, a.r_step, progress=not a.no_progress,
-                       floods=a.floods)
-    print_summary(m, out)
+                       floods=a.floods, heights=a.target_heights, workers=a.workers,
+                       scheduler=a.scheduler)
+    print_summary(m, out)  # a MapStack: the table of layers, then each layer
     return 0
+
+
+def heights_list(text: str) -> tuple[float, ...]:
+    """``--target-heights``: comma-separated heights [m], e.g. ``-0.10,0,0.15``."""
+    from reachmap.builder.jobs import check_heights
+    from reachmap.errors import ConfigError
+
+    try:
+        hs = [float(v) for v in text.split(",")]  # an empty entry ("1,,2") is refused
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated heights in metres (e.g. -0.10,0,0.15), got {text!r}"
+        ) from None
+    try:
+        return check_heights(hs)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def cmd_demo(a: argparse.Namespace) -> int:
@@ -118,6 +150,7 @@ def _build_options(b: ReachmapParser) -> None:
     def g(name: str) -> Any:
         return record_default(GridConfig, name)
 
+    allow_negative_values(b)  # --target-heights -0.10,0,0.15
     b.add_argument("--robot", help="spot_z1 (default), b1_z1 or PATH.toml")
     b.add_argument("--resolution", type=positive_float, default=g("resolution"),
                    help="cell size [m] (default %(default)s)")
@@ -139,6 +172,16 @@ def _build_options(b: ReachmapParser) -> None:
                    help="independent builds (seeds SEED, SEED+1, ...) merged cell by cell: "
                         "a more complete border for FLOODS times the build time "
                         "(default %(default)s)")
+    b.add_argument("--target-heights", type=heights_list, default=(0.0,), metavar="LIST",
+                   help="heights of the target plane above the ground the body stands on "
+                        "[m], comma-separated (e.g. -0.10,0,0.15: a furrow, the ground, a "
+                        "raised bed): one map layer each (default 0)")
+    par = b.add_mutually_exclusive_group()
+    par.add_argument("--workers", type=positive_int, metavar="N",
+                     help="build on a local Dask cluster of N worker processes (the same "
+                          "map; needs reachmap[distributed])")
+    par.add_argument("--scheduler", metavar="ADDR",
+                     help="build on the Dask cluster of this scheduler (tcp://HOST:PORT)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_build)
 

@@ -14,6 +14,20 @@ from typing import Any
 from reachmap.cli._args import ReachmapParser, positive_float, xy_pair
 from reachmap.errors import InputError
 
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
 # what a problem type means for the robot (paper IV-C), in plain words
 TYPE_WORDS = {
     "I": "R_m lies inside the inner boundary of R_o: the camera sees the whole TROI only "
@@ -90,21 +104,77 @@ def _contacts_on(m) -> bool:
     return isinstance(cm, dict) and cm.get("contacts") is True
 
 
+def _layer_rows(stack) -> list[dict]:
+    """Per layer: its height [m], R_m cells and area [m^2], R_o cells per radius."""
+    rows = []
+    for m in stack.layers:
+        om, mm = m.observation, m.manipulation
+        rows.append({"h": float(m.target_height), "cells_m": int(mm.feasible.sum()),
+                     "area_m": mm.area(),
+                     "r": [float(v) for v in om.r],
+                     "cells_o": [int(om.feasible[k].sum()) for k in range(len(om.r))],
+                     "area_o": [om.area(k) for k in range(len(om.r))]})
+    return rows
+
+
 def print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
     """What a map holds (``reachmap info``): provenance, grid, areas and problem type per
-    radius, build facts; or the same as JSON."""
+    radius, build facts; or the same as JSON. ``m``: a ReachMap, or a MapStack (several
+    target heights: the layers first, then each layer's summary)."""
+    from reachmap.maps import MapStack
+
+    if isinstance(m, MapStack):
+        if len(m.layers) == 1:
+            m = m.layers[0]
+        else:
+            _print_stack(m, path, as_json)
+            return
     s = _summary(m)
     if as_json:
+        s["target_height"] = float(m.target_height)
         print(json.dumps(s, indent=2, default=float))
         return
-    g = s["grid"]
     if path is not None:
         print(f"map {path}")
+    _print_one(m, s)
+
+
+def _print_stack(stack, path: Path | None, as_json: bool) -> None:
+    rows = _layer_rows(stack)
+    if as_json:
+        print(json.dumps({"robot": stack.robot, "robot_sha256": stack.robot_sha256,
+                          "target_heights": list(stack.heights), "layers_cells": rows,
+                          "layers": [{"target_height": float(m.target_height), **_summary(m)}
+                                     for m in stack.layers]}, indent=2, default=float))
+        return
+    if path is not None:
+        print(f"map {path}")
+    n = len(rows)
+    print(f"{n} target-height layers: targets on the plane z = h above the ground the body "
+          "stands on")
+    same_r = all(r["r"] == rows[0]["r"] for r in rows)
+    rad = (", ".join(f"{v:.2f}" for v in rows[0]["r"]) if same_r else "each layer's radii")
+    print(f"   h [m]   R_m cells (m^2)      R_o cells per radius r = {rad} m")
+    for r in rows:
+        print(f"   {r['h']:5.2f}   {r['cells_m']:7d} ({r['area_m']:6.3f})   "
+              + ", ".join(str(c) for c in r["cells_o"]))
+    for m in stack.layers:
+        print()
+        print(f"layer h = {float(m.target_height):.2f} m:")
+        _print_one(m, _summary(m))
+
+
+def _print_one(m, s: dict) -> None:
+    g = s["grid"]
     print(f"robot {s['robot']} (sha256 {s['robot_sha256'][:12]}...), schema "
           f"{s['schema_version']}, reachmap {s['reachmap_version']}, built {s['created_utc']}")
+    h = float(m.target_height)
+    frame = ("body ground frame B" if h == 0 else
+             f"target frame B: on the target plane, {h:+.2f} m from the ground the body "
+             "stands on")
     print(f"grid {g['nx']} x {g['ny']} cells of {100 * g['resolution']:.1f} cm, "
           f"x [{g['x'][0]:.2f}, {g['x'][1]:.2f}] m, y [{g['y'][0]:.2f}, {g['y'][1]:.2f}] m "
-          "(body ground frame B)")
+          f"({frame})")
     if not s["collision_checked"]:
         print("collision checking: OFF")
     elif s["collision_contacts"]:
@@ -155,27 +225,37 @@ def print_summary(m, path: Path | None = None, as_json: bool = False) -> None:
             f"{'used' if used else 'not used'})"))
 
 
-def load_map_file(path: str, force: bool = False, witnesses: bool = True):
+def load_map_file(path: str, force: bool = False, witnesses: bool = True,
+                  height: float | None = None):
     """:func:`reachmap.io.hdf5.load_map` (imported here, not when the CLI starts); without
-    ``witnesses`` the q arrays are not read (what needs only feasibility is faster)."""
+    ``witnesses`` the q arrays are not read (what needs only feasibility is faster);
+    ``height`` [m]: the layer of a map of several target heights (None: the only one)."""
     from reachmap.io.hdf5 import load_map
 
-    return load_map(path, force=force, witnesses=witnesses)
+    return load_map(path, height=height, force=force, witnesses=witnesses)
+
+
+def load_stack_file(path: str, force: bool = False, witnesses: bool = True):
+    """:func:`reachmap.io.hdf5.load_stack`: every layer of a map file (a MapStack)."""
+    from reachmap.io.hdf5 import load_stack
+
+    return load_stack(path, force=force, witnesses=witnesses)
 
 
 def cmd_info(a: argparse.Namespace) -> int:
-    """``reachmap info MAP``: reads and checks the whole file, witnesses included (a damaged
-    file is reported here, not only by ``validate``)."""
-    m = load_map_file(a.map, a.force)
+    """``reachmap info MAP``: reads and checks the whole file, witnesses included, every
+    layer (a damaged file is reported here, not only by ``validate``)."""
+    m = load_stack_file(a.map, a.force)
     print_summary(m, Path(a.map), a.json)
     return 0
 
 
 def cmd_classify(a: argparse.Namespace) -> int:
-    """``reachmap classify MAP --r R``."""
+    """``reachmap classify MAP --r R [--height H]``."""
     from reachmap.analysis.problem_types import classify
 
-    m = load_map_file(a.map, a.force, witnesses=False)  # the type needs no witness
+    # the type needs no witness; the layer of the TROIs' height
+    m = load_map_file(a.map, a.force, witnesses=False, height=a.height)
     try:
         pt = classify(m, a.r, (a.offset[0], a.offset[1]) if a.offset else (0.0, 0.0))
     except ValueError as err:
@@ -202,6 +282,10 @@ def _classify_options(c: ReachmapParser) -> None:
     c.add_argument("map")
     c.add_argument("--r", type=positive_float, default=0.25, help="TROI radius [m]")
     c.add_argument("--offset", type=xy_pair, help="MPOI minus TROI centre in B, dx,dy [m]")
+    c.add_argument("--height", type=finite_float, default=0.0, metavar="H",
+                   help="target height of the TROI [m] above the ground the body stands on "
+                        "(default 0); the layer of a map built with --target-heights, within "
+                        "0.01 m")
     c.add_argument("--json", action="store_true")
     c.add_argument("--force", action="store_true")
     c.set_defaults(func=cmd_classify)

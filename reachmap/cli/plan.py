@@ -21,13 +21,19 @@ import csv
 import json
 import math
 import os
-import re
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from reachmap.cli._args import ReachmapParser, one_line, record_default, status
+from reachmap.cli._args import (
+    ReachmapParser,
+    allow_negative_values,
+    one_line,
+    record_default,
+    status,
+)
+from reachmap.cli.maps import finite_float
 from reachmap.errors import InputError, ReachmapError
 
 if TYPE_CHECKING:
@@ -64,30 +70,36 @@ def parse_pose(text: str, what: str) -> np.ndarray:
     return np.array(parse_numbers(text, 3, what, "x,y,yaw"))
 
 
-def parse_troi(text: str, what: str = "--troi") -> np.ndarray:
-    """``x,y,r`` [m] with r > 0 -> array (3,)."""
+def parse_troi(text: str, what: str = "--troi", height: float = 0.0) -> np.ndarray:
+    """``x,y,r`` or ``x,y,r,h`` [m] with r > 0 -> array (4,) ``x, y, r, h``: h is the
+    TROI's target height above the ground the body stands on (``height`` when not given).
+    """
     import numpy as np
 
-    t = np.array(parse_numbers(text, 3, what, "x,y,r"))
+    n = len(str(text).split(","))
+    t = np.array(parse_numbers(text, 4 if n == 4 else 3, what,
+                               "x,y,r or x,y,r,h" if n > 3 else "x,y,r"))
     if t[2] <= 0:
         raise InputError(f"{what}: the TROI radius must be > 0 m, got {t[2]:g}")
-    return t
+    return t if len(t) == 4 else np.append(t, float(height))
 
 
-def read_field(path: str) -> np.ndarray:
-    """TROIs from a CSV file: one ``x,y,r`` per row [m], optional header row ``x,y,r``."""
+def read_field(path: str, height: float = 0.0) -> np.ndarray:
+    """TROIs from a CSV file: one ``x,y,r`` or ``x,y,r,h`` per row [m] (h: the target
+    height, ``height`` when not given), optional header row ``x,y,r`` or ``x,y,r,h``;
+    returns (n, 4) ``x, y, r, h``."""
     try:
         with open(path, newline="") as f:
             rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
     except OSError as err:
         raise InputError(f"--field: cannot read {path!r}: {err.strerror}") from err
-    if rows and [c.strip().lower() for c in rows[0]] == ["x", "y", "r"]:
+    if rows and [c.strip().lower() for c in rows[0]] in (["x", "y", "r"], ["x", "y", "r", "h"]):
         rows = rows[1:]
     if not rows:
         raise InputError(f"--field: {path!r} has no TROI row")
     import numpy as np
 
-    return np.array([parse_troi(",".join(r), f"--field {path} line {k + 1}")
+    return np.array([parse_troi(",".join(r), f"--field {path} line {k + 1}", height)
                      for k, r in enumerate(rows)])
 
 
@@ -114,32 +126,32 @@ def add_model_options(p: argparse.ArgumentParser, title: str = "cost and MPOI mo
                    help="truncate the MPOI Gaussian to the TROI disc (troi, default) or not")
 
 
+HEIGHT_HELP = ("target height of the TROIs [m] above the ground the body stands on "
+               "(default 0: on the ground); a map built with --target-heights has one layer "
+               "per height, and a height not within 0.01 m of one of them is an error "
+               "naming the layers; analytic rings take any height")
+
+
 def _add_region_options(p: argparse.ArgumentParser, required: bool = False) -> None:
     g = p.add_argument_group("regions")
     g.add_argument("--map", metavar="MAP", help="HDF5 map file (reachmap build)")
+    g.add_argument("--height", type=finite_float, default=0.0, metavar="H", help=HEIGHT_HELP)
     g.add_argument("--map-sha256", default=None, help="expected robot SHA-256 of the map")
     g.add_argument("--force", action="store_true", help="load a map despite a mismatch")
     g.add_argument("--rings", metavar="RO_IN,RO_OUT,RM_IN,RM_OUT",
                    help="analytic ring regions [m] instead of a map")
 
 
-_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
-
-
-def _allow_negative_values(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Let values such as ``-1.5,0,0`` follow an option (argparse would take them for an
-    option; ``--start=-1.5,0,0`` works in any case)."""
-    p._negative_number_matcher = _NEGATIVE_VALUE  # type: ignore[attr-defined]
-    return p
-
-
 def _plan_options(p: ReachmapParser) -> None:
-    _allow_negative_values(p)
+    allow_negative_values(p)
     _add_region_options(p)
     p.add_argument("--start", required=True, metavar="x,y,yaw", help="start body pose")
-    p.add_argument("--troi", action="append", metavar="x,y,r",
-                   help="TROI centre and radius (repeat for a sequence)")
-    p.add_argument("--field", metavar="FILE.csv", help="TROIs from a CSV file (x,y,r rows)")
+    p.add_argument("--troi", action="append", metavar="x,y,r[,h]",
+                   help="TROI centre and radius [m] (repeat for a sequence); an optional 4th "
+                        "number is its target height h [m] (default --height): TROIs at "
+                        "different heights are planned on their own map layers")
+    p.add_argument("--field", metavar="FILE.csv",
+                   help="TROIs from a CSV file (x,y,r or x,y,r,h rows)")
     p.add_argument("--end", required=True, metavar="x,y,yaw", help="end body pose")
     p.add_argument("--algorithm", choices=("a", "b", "c"), default="c",
                    help="a: deterministic, b: decoupled, c: CAPM (default)")
@@ -149,10 +161,12 @@ def _plan_options(p: ReachmapParser) -> None:
 
 
 def _prob_options(p: ReachmapParser) -> None:
-    _allow_negative_values(p)
+    allow_negative_values(p)
     _add_region_options(p)
     p.add_argument("--body", required=True, metavar="x,y,yaw", help="body pose")
-    p.add_argument("--troi", required=True, metavar="x,y,r", help="TROI centre and radius")
+    p.add_argument("--troi", required=True, metavar="x,y,r[,h]",
+                   help="TROI centre and radius [m]; an optional 4th number is its target "
+                        "height h [m] (default --height)")
     add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_prob)
@@ -162,7 +176,7 @@ def _simulate_options(p: ReachmapParser) -> None:
     """The ``simulate`` options; --n, --seed and --start-yaw default to StudyConfig's."""
     from reachmap.planning.study import START_YAWS, StudyConfig
 
-    _allow_negative_values(p)
+    allow_negative_values(p)
     p.add_argument("--n", type=int, default=record_default(StudyConfig, "n"),
                    help="number of TROIs (default %(default)s)")
     p.add_argument("--seed", type=int, default=record_default(StudyConfig, "seed"),
@@ -214,9 +228,19 @@ def _models(args: argparse.Namespace) -> tuple[CostModel, MPOIModel]:
             MPOIModel(sigma2=args.sigma2, truncation=args.truncation))
 
 
-def _regions(args: argparse.Namespace, witnesses: bool | str = True) -> Regions:
-    """The regions of the options (--map, --rings, --synthetic); ``witnesses``: read the
-    map's witness configurations too (``prob`` needs none)."""
+def _regions(args: argparse.Namespace, witnesses: bool | str = True,
+             height: float | None = None) -> Regions:
+    """The regions of the options (--map, --rings, --synthetic) for TROIs at target height
+    ``height`` [m] (default ``--height``): the map's layer of that height
+    (:meth:`reachmap.maps.MapStack.layer`; rings do not depend on it); ``witnesses``: read
+    the map's witness configurations too (``prob`` needs none)."""
+    return _regions_for(args, witnesses)(args.height if height is None else height)
+
+
+def _regions_for(args: argparse.Namespace,
+                 witnesses: bool | str = True) -> Callable[[float], Regions]:
+    """A function height [m] -> the regions of the options at that target height; the map
+    file is read once and each layer's regions are made once."""
     from reachmap.planning.regions import MapRegions, RingRegions
 
     if args.rings is not None and args.map:
@@ -225,19 +249,44 @@ def _regions(args: argparse.Namespace, witnesses: bool | str = True) -> Regions:
         v = parse_numbers(args.rings, 4, "--rings", "RO_IN,RO_OUT,RM_IN,RM_OUT")
         if min(v) < 0:
             raise InputError(f"--rings: radii must be >= 0, got {args.rings!r}")
-        return RingRegions(*v)
+        rings = RingRegions(*v)
+        return lambda _h: rings
+    from reachmap.maps import MapStack
+
+    made: dict[float, Regions] = {}  # by the layer's height: each layer's regions once
+    asked: dict[float, Regions] = {}  # by the height asked for
     if getattr(args, "synthetic", False):
         from reachmap.planning.synthetic import synthetic_reach_map
 
-        return MapRegions(synthetic_reach_map())
-    if not args.map:
-        raise InputError("a map is needed: --map MAP (or --rings for analytic rings)")
-    try:
-        from reachmap.io.hdf5 import load_map
-    except ImportError as err:
-        raise InputError(f"cannot load maps: reachmap.io.hdf5 is not available ({err})") from err
-    return MapRegions(load_map(args.map, expected_sha256=args.map_sha256, force=args.force,
-                               witnesses=witnesses))
+        stack = MapStack((synthetic_reach_map(),))
+
+        def layer(h: float) -> Any:
+            return stack.layer(h)
+    else:
+        if not args.map:
+            raise InputError("a map is needed: --map MAP (or --rings for analytic rings)")
+        try:
+            from reachmap.io.hdf5 import load_map
+        except ImportError as err:
+            raise InputError(f"cannot load maps: reachmap.io.hdf5 is not available "
+                             f"({err})") from err
+
+        def layer(h: float) -> Any:
+            # the layer within HEIGHT_TOL of h, read alone (the rule of MapStack.layer;
+            # InputError naming the layers otherwise, never a nearest layer)
+            return load_map(args.map, height=h, expected_sha256=args.map_sha256,
+                            force=args.force, witnesses=witnesses)
+
+    def regions_at(h: float) -> Regions:
+        if h not in asked:
+            m = layer(h)
+            key = float(m.target_height)
+            if key not in made:
+                made[key] = MapRegions(m)
+            asked[h] = made[key]
+        return asked[h]
+
+    return regions_at
 
 
 # ------------------------------------------------------------------- plain words
@@ -287,25 +336,32 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """``reachmap plan``: key states as text (words first) or the ``plan`` JSON contract."""
     import numpy as np
 
-    from reachmap.planning.planners import make_planner
+    from reachmap.planning.planners import make_planner, plan_layers
 
     start = parse_pose(args.start, "--start")
     end = parse_pose(args.end, "--end")
-    trois = [parse_troi(t) for t in (args.troi or [])]
+    trois = [parse_troi(t, height=args.height) for t in (args.troi or [])]
     if args.field:
-        trois.extend(read_field(args.field))
+        trois.extend(read_field(args.field, args.height))
     if not trois:
         raise InputError("give at least one --troi x,y,r or --field FILE.csv")
     cost, mpoi = _models(args)
     if args.map:
         status(f"loading the map {args.map} ...")
-    regions = _regions(args, witnesses="lazy")  # reads the 2-3 witnesses it reports
-    for t in trois:
+    regions_at = _regions_for(args, witnesses="lazy")  # reads the 2-3 witnesses it reports
+    planners: dict[int, Any] = {}
+    per_troi = []
+    for t in trois:  # one planner per map layer, each TROI on the layer of its height
+        regions = regions_at(float(t[3]))
         regions.check_radius(float(t[2]))
-    planner = make_planner(args.algorithm, regions, cost=cost, mpoi=mpoi)
+        if id(regions) not in planners:
+            planners[id(regions)] = make_planner(args.algorithm, regions, cost=cost, mpoi=mpoi)
+        per_troi.append(planners[id(regions)])  # TROIs of one layer share its planner
     status("planning (the first run compiles the planner's kernels, about a minute) ...")
-    plans = planner.plan_sequence(start, np.array(trois), end)
+    plans = plan_layers(per_troi, start, np.array(trois)[:, :3], end)
     dicts = [p.to_json_dict() for p in plans]
+    for d, t in zip(dicts, trois, strict=True):
+        d["troi"]["h"] = float(t[3])
     if args.json:
         out = dicts[0] if len(dicts) == 1 else {
             "plans": dicts, "expected_energy": float(sum(p.expected_energy for p in plans)),
@@ -316,8 +372,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for k, d in enumerate(dicts):
         ks = d["key_states"]
         t = d["troi"]
-        print(f"TROI {k + 1}: centre ({t['x']:.3f}, {t['y']:.3f}) m, radius r={t['r']:.3f} m; "
-              f"algorithm {d['algorithm']} ({ALGORITHM_WORDS[alg]})")
+        on = f", {t['h']:g} m above the ground" if t["h"] else ""
+        print(f"TROI {k + 1}: centre ({t['x']:.3f}, {t['y']:.3f}) m, radius r={t['r']:.3f} m"
+              f"{on}; algorithm {d['algorithm']} ({ALGORITHM_WORDS[alg]})")
         what = {"k1": "act from here" if alg == "a" else "stop here for the close-up view",
                 "k3": "(same as k1: no second stop)" if alg == "a" else
                       "act from here if the MPOI is out of reach from k1",
@@ -347,24 +404,26 @@ def cmd_prob(args: argparse.Namespace) -> int:
     from reachmap.planning.planners import CapmPlanner
 
     body = parse_pose(args.body, "--body")
-    troi = parse_troi(args.troi)
+    troi_h = parse_troi(args.troi, height=args.height)
+    troi, h = troi_h[:3], float(troi_h[3])
     cost, mpoi = _models(args)
     if args.map:
         status(f"loading the map {args.map} ...")
-    regions = _regions(args, witnesses=False)
+    regions = _regions(args, witnesses=False, height=h)
     regions.check_radius(float(troi[2]))
     p = float(CapmPlanner(regions, cost=cost, mpoi=mpoi).probability(body, troi)[0])
     if args.json:
         print(json.dumps({"p": p, "mpoi_model": mpoi.to_dict(),
                           "body": {"x": body[0], "y": body[1], "yaw": body[2]},
-                          "troi": {"x": troi[0], "y": troi[1], "r": troi[2]},
+                          "troi": {"x": troi[0], "y": troi[1], "r": troi[2], "h": h},
                           "regions": regions.describe()}, indent=2))
         return 0
     var = mpoi.variance(float(troi[2]))
     cut = "cut off at the TROI's edge" if mpoi.truncation != "none" else "not truncated"
     print(f"{P_WORDS.format(where='the body pose ' + _pose_text(body))}: {p:.4f}")
+    on = f", {h:g} m above the ground" if h else ""
     print(f"  the MPOI is somewhere in the TROI (centre ({troi[0]:.3f}, {troi[1]:.3f}) m, "
-          f"radius {troi[2]:.3f} m), modelled as a Gaussian around the centre with variance "
+          f"radius {troi[2]:.3f} m{on}), modelled as a Gaussian around the centre with variance "
           f"{var:g} m^2 per axis, {cut}")
     print(f"p = {p:.4f}  (p(x_b) = P[x_b in R_m(X_hat)], eq. 11-12)")
     return 0

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from reachmap.cli._args import DEFAULT_MAP_DIR, ReachmapParser
+from reachmap.cli._args import DEFAULT_MAP_DIR, ReachmapParser, allow_negative_values
 from reachmap.errors import InputError
 
 if TYPE_CHECKING:  # the figures (matplotlib) and maps are imported by the command
@@ -37,13 +36,25 @@ def _positive(v: float | None, what: str) -> float | None:
     return v
 
 
-def _load_map(a: argparse.Namespace) -> ReachMap:
-    from reachmap.io.hdf5 import load_map
-
+def _map_path(a: argparse.Namespace) -> Path:
     p = Path(a.map) if a.map else DEFAULT_MAP
     if not p.is_file():
         raise InputError(f"map file {p} not found (build it with `reachmap build`)")
-    return load_map(p, expected_sha256=a.map_sha256, force=a.force)
+    return p
+
+
+def _load_map(a: argparse.Namespace) -> ReachMap:
+    """The layer of ``--height`` (default 0) of the map (one layer: it must match too)."""
+    from reachmap.io.hdf5 import load_map
+
+    return load_map(_map_path(a), height=a.height, expected_sha256=a.map_sha256,
+                    force=a.force)
+
+
+def heights_path(out: Path) -> Path:
+    """Where ``plot regions`` writes the areas-against-height figure of a map of several
+    target heights: ``OUT_heights.SUFFIX`` next to the regions figure."""
+    return out.with_name(f"{out.stem}_heights{out.suffix}")
 
 
 def _models(a: argparse.Namespace) -> dict[str, Any]:
@@ -82,6 +93,12 @@ def _cli_regions(a: argparse.Namespace, default: str) -> Any:
 
 def _cmd_plot(a: argparse.Namespace) -> int:
     """``reachmap plot KIND``: draw the figure, save it, print its path."""
+    if a.kind == "sweep":
+        from reachmap.cli.sweep import cmd_plot_sweep
+
+        return cmd_plot_sweep(a)
+    if a.dir is not None:
+        raise InputError(f"DIR {a.dir!r} is only for `reachmap plot sweep DIR`")
     from reachmap.viz.plots import (
         check_output_path,
         plot_plan,
@@ -99,11 +116,21 @@ def _cmd_plot(a: argparse.Namespace) -> int:
     if a.seed < 0:
         raise InputError(f"--seed must be >= 0, got {a.seed}")
     if a.kind == "regions":
-        m = _load_map(a)
+        from reachmap.io.hdf5 import load_stack, read_header
+        from reachmap.viz.plots import plot_layer_areas
+
+        m = _load_map(a)  # the layer of --height, never a nearest one
+        stack = None
+        if len(read_header(_map_path(a)).get("target_heights") or ()) > 1:
+            stack = load_stack(_map_path(a), expected_sha256=a.map_sha256, force=a.force,
+                               witnesses=False)  # the areas need no witness
         troi = _floats(a.troi, (2, 3), "--troi") if a.troi else (0.0, 0.0)
         rr = r if r is not None else (troi[2] if len(troi) == 3 else 0.25)
         yaw = _floats(a.yaw, 1, "--yaw")[0] if a.yaw else 0.0
         fig = plot_regions(m, rr, troi_world=troi[:2], yaw=yaw)
+        if stack is not None:
+            hp = save_figure(plot_layer_areas(stack), heights_path(out))
+            print(f"wrote {hp}")
     elif a.kind == "types":
         base = _load_map(a) if a.map else None
         res = _positive(a.resolution, "--resolution") or 0.04
@@ -149,9 +176,10 @@ def add_subparsers(sub: Any) -> None:
 
 
 def _plot_options(p: ReachmapParser) -> None:
-    # values such as "-1.5,-0.5,0" are poses, not options
-    p._negative_number_matcher = re.compile(r"^-\.?\d")
-    p.add_argument("kind", choices=("regions", "types", "plan", "simulation"))
+    allow_negative_values(p)  # values such as "-1.5,-0.5,0" are poses, not options
+    p.add_argument("kind", choices=("regions", "types", "plan", "simulation", "sweep"))
+    p.add_argument("dir", nargs="?", metavar="DIR",
+                   help="sweep: the sweep's folder (reachmap sweep SWEEP.toml --out DIR)")
     p.add_argument("--out", metavar="FILE", help="output .png, .pdf or .svg (default KIND.png)")
     p.add_argument("--r", type=float, help="TROI radius [m] (default 0.25)")
     p.add_argument("--n", type=int, help="plan: MPOI samples shown (default 300); "
@@ -162,6 +190,11 @@ def _plot_options(p: ReachmapParser) -> None:
                    "types: the default robot's map for Types II and IV (else built small)")
     g.add_argument("--map-sha256", default=None, help="expected robot SHA-256 of the map")
     g.add_argument("--force", action="store_true", help="load a map despite a mismatch")
+    from reachmap.cli.plan import HEIGHT_HELP, finite_float
+
+    g.add_argument("--height", type=finite_float, default=0.0, metavar="H",
+                   help=HEIGHT_HELP + "; regions on a map of several heights also writes "
+                        "OUT_heights.png: the R_m and R_o areas against the height")
     g.add_argument("--regions", choices=("maps", "rings"), default=None,
                    help="plan/simulation: the map (default for plan) or the paper's rings "
                         "(default for simulation)")
@@ -174,6 +207,9 @@ def _plot_options(p: ReachmapParser) -> None:
     g.add_argument("--yaw", metavar="RAD", help="regions: body yaw of panel (b) (default 0)")
     g.add_argument("--resolution", type=float,
                    help="types: cell size of the variant maps built [m] (default 0.04)")
+    g = p.add_argument_group("sweep figure")
+    g.add_argument("--x", metavar="PARAM", help="sweep: the swept parameter along x")
+    g.add_argument("--y", metavar="PARAM", help="sweep: the swept parameter along y")
     g = p.add_argument_group("plan figure")
     g.add_argument("--start", metavar="x,y,yaw",
                    help=f"start body pose (default {PLAN_DEFAULTS['start']})")

@@ -140,7 +140,8 @@ def _print_report(path: str, wr: WitnessReport, fn: FNReport | None,
 
 
 def cmd_validate(a: argparse.Namespace) -> int:
-    """``reachmap validate``: exit 1 when a witness fails, 0 otherwise."""
+    """``reachmap validate``: exit 1 when a witness fails, 0 otherwise. Every layer of a map
+    of several target heights is validated, each with the robot rebuilt at its height."""
     from reachmap.analysis.validate import (
         _Checker,
         cross_check_border,
@@ -148,46 +149,65 @@ def cmd_validate(a: argparse.Namespace) -> int:
         estimate_search_power,
         recheck_witnesses,
     )
-    from reachmap.io.hdf5 import load_map
+    from reachmap.io.hdf5 import load_stack
 
-    m = load_map(a.map, force=a.force)
-    ck = _Checker(m)
+    stack = load_stack(a.map, force=a.force)
+    others = [(p, load_stack(p, force=a.force)) for p in a.against]
+    # the other maps' layers of the same heights (InputError naming their layers otherwise)
+    pairs = [[(p, o.layer(m.target_height)) for p, o in others] for m in stack.layers]
+    results = []
     prog = None if a.no_progress else _Progress()
     try:
-        wr = recheck_witnesses(m, dense_ring=a.dense_ring, distance_samples=a.distance_samples,
-                               seed=a.seed, hulls=a.hulls, progress=prog)
-        fn = (estimate_false_negatives(m, a.samples, a.seed, a.restarts, _checker=ck,
-                                       progress=prog) if a.samples > 0 else None)
-        pw = (estimate_search_power(m, a.power, a.seed, a.restarts, _checker=ck,
-                                    progress=prog) if a.power > 0 else None)
+        for m, against in zip(stack.layers, pairs, strict=True):
+            ck = _Checker(m)  # the robot at this layer's target height
+            wr = recheck_witnesses(m, dense_ring=a.dense_ring,
+                                   distance_samples=a.distance_samples, seed=a.seed,
+                                   hulls=a.hulls, progress=prog)
+            fn = (estimate_false_negatives(m, a.samples, a.seed, a.restarts, _checker=ck,
+                                           progress=prog) if a.samples > 0 else None)
+            pw = (estimate_search_power(m, a.power, a.seed, a.restarts, _checker=ck,
+                                        progress=prog) if a.power > 0 else None)
+            cross = [(p, cross_check_border(m, o, _checker=ck)) for p, o in against]
+            results.append((m, wr, fn, pw, cross))
     finally:
         if prog is not None:
             prog.close()
-    cross = [(p, cross_check_border(m, load_map(p, force=a.force), _checker=ck))
-             for p in a.against]
+    several = len(results) > 1
     if a.json:
-        out = {"map": a.map, "witnesses": wr.to_dict(),
-               "false_negatives": None if fn is None else fn.to_dict(),
-               "search_power": None if pw is None else pw.to_dict(),
-               "against": {p: c.to_dict() for p, c in cross}}
+        outs = [{"target_height": float(m.target_height), "witnesses": wr.to_dict(),
+                 "false_negatives": None if fn is None else fn.to_dict(),
+                 "search_power": None if pw is None else pw.to_dict(),
+                 "against": {p: c.to_dict() for p, c in cross}}
+                for m, wr, fn, pw, cross in results]
+        out = ({"map": a.map, "target_heights": list(stack.heights), "layers": outs}
+               if several else {"map": a.map, **outs[0]})
         print(json.dumps(out, indent=2, default=float))
     else:
-        _print_report(a.map, wr, fn, pw)
-        for p, c in cross:
-            print(f"border cells solved by {p} (its witnesses re-checked here):")
-            for r in (c.manipulation, c.observation):
-                print("  " + r.describe("border cells").replace(" candidates)", " in all)"))
-            for r in (c.manipulation, c.observation):
-                print("  " + r.describe_quality())
-            print(f"  off the border ring (no feasible neighbour here), also solved by it: "
-                  f"R_m {c.manipulation.beyond}, R_o {c.observation.beyond} cells")
-    if not wr.ok:
-        n = wr.manipulation.failed + wr.observation.failed
+        for n, (m, wr, fn, pw, cross) in enumerate(results):
+            if several:
+                print(("\n" if n else "") + f"layer h = {float(m.target_height):.2f} m "
+                      f"({n + 1} of {len(results)}; robot rebuilt at this target height):")
+            elif m.target_height:
+                print(f"target height h = {float(m.target_height):g} m (robot rebuilt at it)")
+            _print_report(a.map, wr, fn, pw)
+            for p, c in cross:
+                print(f"border cells solved by {p} (its witnesses re-checked here):")
+                for r in (c.manipulation, c.observation):
+                    print("  " + r.describe("border cells").replace(" candidates)", " in all)"))
+                for r in (c.manipulation, c.observation):
+                    print("  " + r.describe_quality())
+                print(f"  off the border ring (no feasible neighbour here), also solved by it: "
+                      f"R_m {c.manipulation.beyond}, R_o {c.observation.beyond} cells")
+    bad = [(m, wr) for m, wr, *_ in results if not wr.ok]
+    if bad:
+        m, wr = bad[0]
+        n = sum(w.manipulation.failed + w.observation.failed for _, w in bad)
         first = (wr.manipulation.failures + wr.observation.failures)[:1]
         why = first[0].describe() if first else "; ".join(wr.provenance)
+        where = f" (layer h = {float(m.target_height):.2f} m)" if several else ""
         print(f"reachmap: validate: {n} witness(es) fail"
               + (f", provenance: {len(wr.provenance)} problem(s)" if wr.provenance else "")
-              + f"; first: {why}", file=sys.stderr)
+              + f"; first{where}: {why}", file=sys.stderr)
         return 1
     return 0
 

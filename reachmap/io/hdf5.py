@@ -5,12 +5,19 @@ implementation. In short::
 
     /                      attrs: schema_version, robot, robot_sha256, config_json,
                                   created_utc, reachmap_version, collision_checked,
-                                  frame, units, attrs_sha256
+                                  frame, units, attrs_sha256 (one layer: target_height)
     /robot/urdf, /robot/toml      full text (scalar variable-length UTF-8 strings)
     /joint_names                  (nq,) fixed-length UTF-8 strings
-    /manipulation/{x,y,feasible,q,quality}
-    /observation/{x,y,r,feasible,q,quality}
+    /target_heights               (nh,) float64, ascending [m] (schema 3)
+    one layer (nh = 1):
+    /manipulation/{x,y,feasible,q,quality,moving}
+    /observation/{x,y,r,feasible,q,quality,moving}
     /build                 attrs: stats_json (build statistics, ``ReachMap.extra``)
+    several layers (nh > 1), k = 0 .. nh-1 in ascending height order:
+    /height_<k>            attrs: target_height, created_utc, reachmap_version,
+                                  [config_json], attrs_sha256
+    /height_<k>/manipulation, /height_<k>/observation, /height_<k>/build  (as above)
+    /build                 attrs: stats_json = "{}"
 
 Integrity: every array dataset is chunked with HDF5's fletcher32 filter (so a flipped byte
 in a chunk fails the read) and carries a ``sha256`` attribute over its values (see
@@ -54,11 +61,14 @@ import numpy as np
 
 from reachmap.errors import InputError, MapFormatError, MapMismatchError, ReachmapError
 from reachmap.maps import (
+    HEIGHT_TOL,
     READABLE_SCHEMAS,
     SCHEMA_VERSION,
     ManipulationMap,
+    MapStack,
     ObservationMap,
     ReachMap,
+    layer_index,
 )
 
 __all__ = [
@@ -69,15 +79,19 @@ __all__ = [
     "array_sha256",
     "attrs_sha256",
     "LazyWitnesses",
+    "LAYER_ATTRS_COVERED",
+    "layer_attrs_sha256",
     "load_map",
+    "load_stack",
     "read_header",
     "robot_sha256",
     "save_map",
 ]
 
 FRAME = (
-    "body ground frame B: x forward, y left, z up, origin at the URDF root projected on "
-    "the ground (z = 0); targets lie on the ground plane"
+    "target frame B: x forward, y left, z up, origin at the URDF root projected on the "
+    "ground the body stands on and raised by target_height to the target plane (z = 0; "
+    "target_height 0: the body ground frame); targets lie on the target plane"
 )
 UNITS = (
     "SI: lengths (x, y, r) in metres [m]; joint values q in radians [rad] for revolute "
@@ -98,6 +112,12 @@ _ROOT_STR_ATTRS = ("robot", "robot_sha256", "config_json", "created_utc", "reach
                    "frame", "units")
 #: The root attributes covered by ``attrs_sha256`` (see :func:`attrs_sha256`).
 ATTRS_COVERED = ("schema_version", "collision_checked", *_ROOT_STR_ATTRS)
+#: The string attributes of a layer group ``/height_<k>`` covered by its ``attrs_sha256``
+#: (``config_json`` only when the group has it; see :func:`layer_attrs_sha256`).
+LAYER_ATTRS_COVERED = ("config_json", "created_utc", "reachmap_version")
+#: The layer group of layer k of a several-layer file (schema 3).
+_LAYER = "/height_{k}"
+_HEIGHTS = "/target_heights"
 
 
 class MapWriteError(ReachmapError):
@@ -142,6 +162,21 @@ def attrs_sha256(attrs: dict[str, Any], stats_json: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def layer_attrs_sha256(attrs: dict[str, Any], stats_json: str) -> str:
+    """SHA-256 protecting the string attributes of a layer group ``/height_<k>`` of a
+    several-layer file (its ``attrs_sha256`` attribute).
+
+    Defined as :func:`attrs_sha256` is, over the object holding the group's
+    ``created_utc``, ``reachmap_version`` and (when the group has it) ``config_json``
+    (strings), plus the key ``"/build:stats_json"`` with the ``stats_json`` attribute of
+    the layer's own ``build`` group.
+    """
+    obj: dict[str, Any] = {k: attrs[k] for k in LAYER_ATTRS_COVERED if attrs.get(k) is not None}
+    obj["/build:stats_json"] = stats_json
+    text = json.dumps(obj, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def array_sha256(a: np.ndarray) -> str:
     """SHA-256 of an array's values as stored: C order, little-endian element bytes.
 
@@ -173,10 +208,10 @@ _DATASETS: tuple[_DS, ...] = (
         "names of the arm joints, in the order of the last axis of every q dataset "
         "(fixed-length UTF-8 strings)"),
     _DS("/manipulation/x", "f8", "m",
-        "x coordinates of the cell centres in the body ground frame B (x forward); "
+        "x coordinates of the cell centres in the target frame B (x forward); "
         "uniformly spaced, increasing, same spacing as y"),
     _DS("/manipulation/y", "f8", "m",
-        "y coordinates of the cell centres in the body ground frame B (y left); "
+        "y coordinates of the cell centres in the target frame B (y left); "
         "uniformly spaced, increasing, same spacing as x"),
     _DS("/manipulation/feasible", "u1", "-",
         "R_m, shape (nx, ny): 1 when some arm configuration satisfies EPMC for a "
@@ -194,10 +229,10 @@ _DATASETS: tuple[_DS, ...] = (
         "chain from arm_mount to the tool), 0 for joints held at their stow values "
         "(schema 2)"),
     _DS("/observation/x", "f8", "m",
-        "x coordinates of the cell centres (TROI centres) in the body ground frame B "
+        "x coordinates of the cell centres (TROI centres) in the target frame B "
         "(x forward); uniformly spaced, increasing, same spacing as y"),
     _DS("/observation/y", "f8", "m",
-        "y coordinates of the cell centres (TROI centres) in the body ground frame B "
+        "y coordinates of the cell centres (TROI centres) in the target frame B "
         "(y left); uniformly spaced, increasing, same spacing as x"),
     _DS("/observation/r", "f8", "m",
         "TROI disc radii, one layer per radius, strictly increasing; a radius between two "
@@ -227,14 +262,15 @@ _TEXTS = (
 _GROUPS = {
     "/robot": "the robot description the map was built from; robot_sha256 = sha256 of "
               "UTF-8(urdf + NUL + toml)",
-    "/manipulation": "manipulation map R_m on a grid of MPOI positions in the body ground "
-                     "frame B",
-    "/observation": "observation map R_o on a grid of TROI centres in the body ground frame "
+    "/manipulation": "manipulation map R_m on a grid of MPOI positions in the target frame "
+                     "B",
+    "/observation": "observation map R_o on a grid of TROI centres in the target frame "
                     "B, one layer per TROI radius",
     "/build": "build statistics (attribute stats_json, a JSON object)",
 }
 _ROOT_DESCRIPTION = (
-    "reachmap inverse-reachability maps (R_m, R_o) of one mobile manipulator; "
+    "reachmap inverse-reachability maps (R_m, R_o) of one mobile manipulator, one layer per "
+    "target height; "
     "format documented in docs/map-format.md"
 )
 
@@ -244,6 +280,12 @@ class _Invalid(Exception):
 
     def __init__(self, where: str, msg: str) -> None:
         super().__init__(f"{where}: {msg}")
+        self.where, self.msg = where, msg
+
+    def under(self, prefix: str) -> _Invalid:
+        """The same error for the dataset inside the layer group ``prefix``."""
+        return _Invalid(prefix + self.where if self.where.startswith("/") else
+                        f"{prefix} {self.where}", self.msg) if prefix else self
 
 
 # --------------------------------------------------------------------------------------
@@ -452,6 +494,11 @@ def _prepare(m: ReachMap) -> tuple[dict[str, Any], dict[str, np.ndarray], str]:
         raise _Invalid("extra", f"must be a dict, got {type(m.extra).__name__}")
     if not isinstance(m.collision_checked, (bool, np.bool_)):
         raise _Invalid("collision_checked", "must be a bool")
+    th = m.target_height
+    if (isinstance(th, (bool, np.bool_)) or not isinstance(th, (int, float, np.integer,
+                                                                np.floating))
+            or not math.isfinite(float(th))):
+        raise _Invalid("target_height", f"must be a finite number [m], got {th!r}")
     names = tuple(m.joint_names)
     _check_joint_names(names)
     created = m.created_utc or datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -517,7 +564,74 @@ def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
     return tuple(chunk)
 
 
-def _encode(m: ReachMap, attrs: dict[str, Any], arrays: dict[str, np.ndarray],
+@dataclass
+class _Layer:
+    """One layer as written: where (``""``: the root of a one-layer file, else
+    ``/height_<k>``), its group attributes (several layers only), arrays and stats."""
+
+    prefix: str
+    height: float
+    arrays: dict[str, np.ndarray]
+    stats: str
+    attrs: dict[str, Any] | None = None
+
+
+def _prepare_all(m: ReachMap | MapStack) -> tuple[dict[str, Any], list[_Layer], str]:
+    """Validate a map or a stack: (root attributes, the layers, stats JSON of ``/build``)."""
+    if isinstance(m, MapStack):
+        layers = m.layers
+    elif isinstance(m, ReachMap):
+        layers = (m,)
+    else:
+        raise _Invalid("map", f"expected a ReachMap or a MapStack, got {type(m).__name__}")
+    prepared = []
+    for k, lm in enumerate(layers):
+        try:
+            prepared.append(_prepare(lm))
+        except _Invalid as e:
+            raise (e.under(_LAYER.format(k=k)) if len(layers) > 1 else e) from None
+    if len(layers) == 1:
+        attrs, arrays, stats = prepared[0]
+        h = float(layers[0].target_height)
+        attrs["target_height"] = np.float64(h)
+        return attrs, [_Layer("", h, arrays, stats)], stats
+    root = dict(prepared[0][0])
+    root_stats = "{}"
+    root["attrs_sha256"] = attrs_sha256(root, root_stats)
+    out = []
+    for k, (lm, (attrs, arrays, stats)) in enumerate(zip(layers, prepared, strict=True)):
+        g: dict[str, Any] = {
+            "target_height": np.float64(float(lm.target_height)),
+            "created_utc": attrs["created_utc"],
+            "reachmap_version": attrs["reachmap_version"],
+            "description": f"the maps R_m and R_o for targets on the plane z = "
+                           f"{float(lm.target_height):g} m above the ground the body stands on"
+                           f" (layer {k} of {len(layers)})",
+        }
+        if attrs["config_json"] != root["config_json"]:
+            g["config_json"] = attrs["config_json"]
+        g["attrs_sha256"] = layer_attrs_sha256(g, stats)
+        out.append(_Layer(_LAYER.format(k=k), float(lm.target_height), arrays, stats, g))
+    return root, out, root_stats
+
+
+def _write_array(f: h5py.File, name: str, a: np.ndarray, spec: _DS) -> None:
+    kw: dict[str, Any] = {}
+    if spec.compress:
+        kw.update(compression="gzip", compression_opts=_GZIP_LEVEL, shuffle=True)
+    d = f.create_dataset(name, data=a, dtype=a.dtype, chunks=_chunks(a.shape, a.dtype.itemsize),
+                         fletcher32=True, **kw)
+    d.attrs["units"] = spec.units
+    d.attrs["description"] = spec.description
+    d.attrs["sha256"] = array_sha256(a)
+
+
+_HEIGHTS_SPEC = _DS(_HEIGHTS, "f8", "m",
+                    "target heights of the layers, ascending: the targets of layer k lie on the "
+                    "plane z = target_heights[k] above the ground the body stands on (schema 3)")
+
+
+def _encode(m: ReachMap | MapStack, attrs: dict[str, Any], layers: list[_Layer],
             stats: str) -> bytes:
     """The complete HDF5 file image, built in memory (HDF5 core driver, nothing on disk).
 
@@ -525,29 +639,32 @@ def _encode(m: ReachMap, attrs: dict[str, Any], arrays: dict[str, np.ndarray],
     writes, where it is a clean OSError, instead of inside HDF5, which does not recover
     well from failed writes (a file it cannot flush can crash the interpreter at exit).
     """
+    first = m.layers[0] if isinstance(m, MapStack) else m
     name = f"reachmap-image-{os.getpid()}-{id(m)}.h5"
     with h5py.File(name, "w", driver="core", backing_store=False, libver=_LIBVER) as f:
         for k, v in attrs.items():
             f.attrs[k] = v
-        for g, desc in _GROUPS.items():
-            f.require_group(g).attrs["description"] = desc
-        for (name, desc), text in zip(_TEXTS, (m.urdf_text, m.toml_text), strict=True):
+        f.require_group("/robot").attrs["description"] = _GROUPS["/robot"]
+        f.require_group("/build").attrs["description"] = _GROUPS["/build"]
+        for (tname, desc), text in zip(_TEXTS, (first.urdf_text, first.toml_text), strict=True):
             # Compact layout: the heap reference (with the text length) lives in the
             # checksummed object header; the text itself is covered by robot_sha256.
-            d = _compact_text(f, name, text)
+            d = _compact_text(f, tname, text)
             d.attrs["units"] = "-"
             d.attrs["description"] = desc
-        for spec in _DATASETS:
-            a = arrays[spec.name]
-            kw: dict[str, Any] = {}
-            if spec.compress:
-                kw.update(compression="gzip", compression_opts=_GZIP_LEVEL, shuffle=True)
-            d = f.create_dataset(spec.name, data=a, dtype=a.dtype,
-                                 chunks=_chunks(a.shape, a.dtype.itemsize),
-                                 fletcher32=True, **kw)
-            d.attrs["units"] = spec.units
-            d.attrs["description"] = spec.description
-            d.attrs["sha256"] = array_sha256(a)
+        _write_array(f, "/joint_names", layers[0].arrays["/joint_names"], _DATASETS[0])
+        _write_array(f, _HEIGHTS, np.array([ly.height for ly in layers], dtype="<f8"),
+                     _HEIGHTS_SPEC)
+        for ly in layers:
+            if ly.attrs is not None:
+                grp = f.require_group(ly.prefix)
+                for k, v in ly.attrs.items():
+                    grp.attrs[k] = v
+            for g in ("/manipulation", "/observation", "/build"):
+                f.require_group(ly.prefix + g).attrs["description"] = _GROUPS[g]
+            for spec in _DATASETS[1:]:
+                _write_array(f, ly.prefix + spec.name, ly.arrays[spec.name], spec)
+            f[ly.prefix + "/build"].attrs["stats_json"] = ly.stats
         f["/build"].attrs["stats_json"] = stats
         f.flush()
         return f.id.get_file_image()
@@ -614,8 +731,13 @@ def _reason(e: BaseException) -> str:
     return s if len(s) <= 200 else s[:197] + "..."
 
 
-def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = True) -> Path:
+def save_map(m: ReachMap | MapStack, path: str | os.PathLike[str], *,
+             overwrite: bool = True) -> Path:
     """Write ``m`` to ``path`` atomically and return the path.
+
+    A :class:`ReachMap` (or a one-layer :class:`MapStack`) is written as a one-layer file
+    (the schema-2 layout plus its target height); a stack of several layers as one group
+    ``/height_<k>`` per layer, the robot shared at the root (``docs/map-format.md``).
 
     The map is validated first (the same checks as :func:`load_map`) and encoded in
     memory, then written to a temporary file in the target directory, fsynced, renamed
@@ -633,7 +755,7 @@ def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = Tru
     """
     target = Path(os.fspath(path))
     try:
-        attrs, arrays, stats = _prepare(m)
+        attrs, layers, stats = _prepare_all(m)
     except _Invalid as e:
         raise MapFormatError(f"{target}: cannot save map: {e}") from None
     if target.is_symlink():
@@ -650,7 +772,7 @@ def save_map(m: ReachMap, path: str | os.PathLike[str], *, overwrite: bool = Tru
     except OSError:
         old_mode = 0o666 & ~_umask()
     try:
-        image = _encode(m, attrs, arrays, stats)
+        image = _encode(m, attrs, layers, stats)
     except ReachmapError:
         raise
     except Exception as e:  # h5py may raise anything
@@ -875,8 +997,13 @@ def _group(f: h5py.File, name: str) -> h5py.Group:
     return obj
 
 
-def _read_array(f: h5py.File, spec: _DS) -> np.ndarray:
-    d = _dataset(f, spec.name)
+def _read_array(f: h5py.File, spec: _DS, prefix: str = "") -> np.ndarray:
+    """Read and check dataset ``prefix + spec.name`` (errors name ``spec.name``; the
+    caller adds the prefix)."""
+    try:
+        d = _dataset(f, prefix + spec.name)
+    except _Invalid as e:
+        raise _Invalid(spec.name, e.msg) from None
     dt = d.dtype
     if spec.kind == "f8":
         ok = dt.kind == "f" and dt.itemsize == 8
@@ -934,10 +1061,13 @@ def _rebuild_hint(robot: str | None, p: Path) -> str:
     return _REBUILD.format(robot=robot or "NAME", path=p)
 
 
-def _witness_placeholder(f: h5py.File, spec: _DS, nq: int) -> np.ndarray:
+def _witness_placeholder(f: h5py.File, spec: _DS, nq: int, prefix: str = "") -> np.ndarray:
     """An empty stand-in (..., 0) for a witness array that is not read: its stored shape
     less the joint axis, which must be nq long."""
-    shape = tuple(f[spec.name].shape)
+    try:
+        shape = tuple(_dataset(f, prefix + spec.name).shape)
+    except _Invalid as e:
+        raise _Invalid(spec.name, e.msg) from None
     if len(shape) < 1 or shape[-1] != nq:
         raise _Invalid(spec.name, f"has shape {shape}, expected a last axis of {nq} joints")
     return np.full(shape[:-1] + (0,), np.nan)
@@ -1024,12 +1154,13 @@ class LazyWitnesses:
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
         """The whole array, read and checked as an eager load checks it (SHA-256)."""
         self._check_file()
-        spec = next(s for s in _DATASETS if s.name == self.name)
+        spec = next(s for s in _DATASETS if self.name.endswith(s.name))
+        prefix = self.name[: len(self.name) - len(spec.name)]
         with _open(self.path) as f:
             try:
-                a = _read_array(f, spec)
+                a = _read_array(f, spec, prefix)
             except _Invalid as e:
-                raise MapFormatError(f"{self.path}: {e}") from None
+                raise MapFormatError(f"{self.path}: {e.under(prefix)}") from None
         if a.shape != self.shape:
             raise MapFormatError(f"{self.path}: {self.name} has shape {a.shape}, expected "
                                  f"{self.shape}")
@@ -1041,8 +1172,22 @@ class LazyWitnesses:
         return a if dtype is None else a.astype(dtype)
 
 
-def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
-          witnesses: bool | str = True) -> ReachMap:
+@dataclass
+class _Root:
+    """What a file's root says, shared by its layers (read and checked by :func:`_root`)."""
+
+    version: int
+    s: dict[str, str]
+    collision: bool
+    stats: str
+    urdf: str
+    toml: str
+    names: tuple[str, ...]
+    heights: tuple[float, ...]
+    layered: bool  # several layers in /height_<k> groups
+
+
+def _root(f: h5py.File, p: Path, expected_sha256: str | None, force: bool) -> _Root:
     version = _attr(f, "schema_version", "int", required=False)
     if version is None:
         raise _Invalid("schema_version", "missing root attribute (not a reachmap map file?)")
@@ -1055,13 +1200,7 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
     s = {k: _attr(f, k, "str") for k in _ROOT_STR_ATTRS}
     robot = s["robot"]
     collision = _attr(f, "collision_checked", "bool")
-    b = _group(f, "/build")
-    if "stats_json" not in b.attrs:
-        raise _Invalid("/build", "missing attribute stats_json")
-    stats = b.attrs["stats_json"]
-    if not isinstance(stats, str):
-        raise _Invalid("/build", "attribute stats_json must be a string")
-    _check_utf8("/build stats_json", stats)
+    stats = _stats(f, "/build")
     digest = _attr(f, "attrs_sha256", "str")
     covered = {**s, "schema_version": version, "collision_checked": collision}
     if attrs_sha256(covered, stats) != digest:
@@ -1078,19 +1217,14 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
     if not robot:
         raise _Invalid("robot", "empty robot name")
     _check_iso8601(s["created_utc"])
-    config = _from_json("config_json", s["config_json"])
+    _from_json("config_json", s["config_json"])
 
     urdf = _read_text(f, "/robot/urdf")
     toml = _read_text(f, "/robot/toml")
     if robot_sha256(urdf, toml) != sha:
         raise _Invalid("/robot", "robot_sha256 does not match the stored URDF and TOML "
                                  "texts (file corrupted or edited)")
-
-    skip = () if witnesses is True else ("/manipulation/q", "/observation/q")
-    if version == 1:  # schema 1 files have no moving masks: every joint moves
-        skip += _SINCE_2
-    a = {spec.name: _read_array(f, spec) for spec in _DATASETS if spec.name not in skip}
-    raw = a.pop("/joint_names")
+    raw = _read_array(f, _DATASETS[0])
     if raw.ndim != 1:
         raise _Invalid("/joint_names", f"must be 1-D, got shape {raw.shape}")
     try:
@@ -1098,24 +1232,124 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
     except UnicodeDecodeError:
         raise _Invalid("/joint_names", "not valid UTF-8") from None
     _check_joint_names(names)
-    for spec in _DATASETS:
-        if spec.name in _SINCE_2 and version == 1:
-            a[spec.name] = np.ones(len(names), dtype=np.uint8)
-        elif spec.name in skip:
-            a[spec.name] = _witness_placeholder(f, spec, len(names))
-    _check_arrays(a, len(names), witnesses is True)
-    if witnesses == "lazy":
-        for g in ("/manipulation", "/observation"):
-            shape = tuple(f[f"{g}/q"].shape)
-            a[f"{g}/q"] = LazyWitnesses(p, f"{g}/q", shape, a[f"{g}/feasible"].astype(bool))
+    # schema 3 (and a forced newer file that has them): the height axis
+    if version in (1, 2) or (version not in READABLE_SCHEMAS and _HEIGHTS not in f):
+        return _Root(version, s, collision, stats, urdf, toml, names, (0.0,), False)
+    hs = _read_array(f, _HEIGHTS_SPEC)
+    _check_heights(hs)
+    heights = tuple(float(v) for v in hs)
+    if len(heights) == 1:
+        th = _float_attr(f, "/", "target_height")
+        if th != heights[0]:
+            raise _Invalid("target_height", f"root attribute {th!r} differs from "
+                                            f"{_HEIGHTS}[0] = {heights[0]!r}")
+    return _Root(version, s, collision, stats, urdf, toml, names, heights, len(heights) > 1)
 
-    extra = _from_json("/build stats_json", stats)
+
+def _check_heights(hs: np.ndarray) -> None:
+    if hs.ndim != 1 or hs.shape[0] < 1:
+        raise _Invalid(_HEIGHTS, f"must be a non-empty 1-D array, got shape {hs.shape}")
+    if not np.isfinite(hs).all():
+        raise _Invalid(_HEIGHTS, "contains non-finite values")
+    if not (np.diff(hs) > HEIGHT_TOL).all():
+        raise _Invalid(_HEIGHTS, f"heights {hs.tolist()} are not ascending more than "
+                                 f"{HEIGHT_TOL:g} m apart")
+
+
+def _float_attr(f: h5py.File, group: str, name: str) -> float:
+    g = f[group]
+    if name not in g.attrs:
+        raise _Invalid(name if group == "/" else f"{group} {name}",
+                       "missing attribute" if group != "/" else "missing root attribute")
+    v = g.attrs[name]
+    if (np.ndim(v) != 0 or isinstance(v, (bool, np.bool_))
+            or not isinstance(v, (float, np.floating)) or not math.isfinite(float(v))):
+        raise _Invalid(name if group == "/" else f"{group} {name}",
+                       f"must be a finite float64 scalar, got {v!r}")
+    return float(v)
+
+
+def _stats(f: h5py.File, group: str) -> str:
+    b = _group(f, group)
+    if "stats_json" not in b.attrs:
+        raise _Invalid(group, "missing attribute stats_json")
+    stats = b.attrs["stats_json"]
+    if not isinstance(stats, str):
+        raise _Invalid(group, "attribute stats_json must be a string")
+    _check_utf8(f"{group} stats_json", stats)
+    return stats
+
+
+def _group_str(g: h5py.Group, name: str, required: bool = True) -> str | None:
+    if name not in g.attrs:
+        if required:
+            raise _Invalid(f"{g.name} {name}", "missing attribute")
+        return None
+    v = g.attrs[name]
+    if isinstance(v, bytes):
+        v = v.decode("utf-8")
+    if not isinstance(v, str):
+        raise _Invalid(f"{g.name} {name}", f"attribute must be a string, got {type(v).__name__}")
+    _check_utf8(f"{g.name} {name}", v)
+    return v
+
+
+def _load_layer(f: h5py.File, p: Path, root: _Root, k: int,
+                witnesses: bool | str) -> ReachMap:
+    """Read and check layer k of the file (its arrays and, in a several-layer file, its
+    group's attributes)."""
+    version, names = root.version, root.names
+    if root.layered:
+        prefix = _LAYER.format(k=k)
+        g = _group(f, prefix)
+        th = _float_attr(f, prefix, "target_height")
+        if th != root.heights[k]:
+            raise _Invalid(f"{prefix} target_height", f"{th!r} differs from {_HEIGHTS}[{k}] "
+                                                      f"= {root.heights[k]!r}")
+        ga = {n: _group_str(g, n, required=n != "config_json") for n in LAYER_ATTRS_COVERED}
+        stats = _stats(f, prefix + "/build")
+        digest = _group_str(g, "attrs_sha256")
+        if layer_attrs_sha256(ga, stats) != digest:
+            raise _Invalid(f"{prefix} attrs_sha256", "layer attributes do not match their "
+                                                     "checksum (file corrupted or edited)")
+        created, rversion = ga["created_utc"], ga["reachmap_version"]
+        assert created is not None and rversion is not None
+        _check_iso8601(created)
+        cj = ga["config_json"] if ga["config_json"] is not None else root.s["config_json"]
+        config = _from_json(f"{prefix} config_json", cj)
+        extra = _from_json(f"{prefix}/build stats_json", stats)
+    else:
+        prefix = ""
+        th = root.heights[0]
+        created, rversion = root.s["created_utc"], root.s["reachmap_version"]
+        config = _from_json("config_json", root.s["config_json"])
+        extra = _from_json("/build stats_json", root.stats)
+
+    skip: tuple[str, ...] = () if witnesses is True else ("/manipulation/q", "/observation/q")
+    if version == 1:  # schema 1 files have no moving masks: every joint moves
+        skip += _SINCE_2
+    try:
+        a = {spec.name: _read_array(f, spec, prefix) for spec in _DATASETS[1:]
+             if spec.name not in skip}
+        for spec in _DATASETS[1:]:
+            if spec.name in _SINCE_2 and version == 1:
+                a[spec.name] = np.ones(len(names), dtype=np.uint8)
+            elif spec.name in skip:
+                a[spec.name] = _witness_placeholder(f, spec, len(names), prefix)
+        _check_arrays(a, len(names), witnesses is True)
+    except _Invalid as e:
+        raise e.under(prefix) from None
+    if witnesses == "lazy":
+        for grp in ("/manipulation", "/observation"):
+            shape = tuple(f[f"{prefix}{grp}/q"].shape)
+            a[f"{grp}/q"] = LazyWitnesses(p, f"{prefix}{grp}/q", shape,
+                                          a[f"{grp}/feasible"].astype(bool))
 
     return ReachMap(
-        robot=robot,
-        robot_sha256=sha,
-        urdf_text=urdf,
-        toml_text=toml,
+        robot=root.s["robot"],
+        robot_sha256=root.s["robot_sha256"],
+        urdf_text=root.urdf,
+        toml_text=root.toml,
         config=config,
         joint_names=names,
         manipulation=ManipulationMap(
@@ -1135,27 +1369,69 @@ def _load(f: h5py.File, p: Path, expected_sha256: str | None, force: bool,
             quality=a["/observation/quality"],
             moving=a["/observation/moving"].astype(bool),
         ),
-        collision_checked=collision,
-        created_utc=s["created_utc"],
-        reachmap_version=s["reachmap_version"],
+        collision_checked=root.collision,
+        created_utc=created,
+        reachmap_version=rversion,
         schema_version=version,
         extra=extra,
+        target_height=th,
     )
 
 
-def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None,
-             force: bool = False, witnesses: bool | str = True) -> ReachMap:
-    """Read and fully validate a map file.
+def _pick(p: Path, heights: tuple[float, ...], height: float | None) -> int:
+    """The layer index for ``height`` (None: the only layer; several layers need one)."""
+    if height is None:
+        if len(heights) > 1:
+            hs = ", ".join(f"{h:.2f}" for h in heights)
+            raise InputError(f"{p}: the map has {len(heights)} target-height layers ({hs} m): "
+                             "give the height of the targets (load_map(path, height=H), "
+                             "--height H) or read them all with load_stack")
+        return 0
+    try:
+        return layer_index(heights, height)
+    except InputError as e:
+        raise InputError(f"{p}: {e}") from None
 
-    All data is read eagerly, so checksum failures surface here. Checked: the file is
-    HDF5; ``schema_version`` is one of :data:`~reachmap.maps.READABLE_SCHEMAS` (schema 1:
-    every joint moving); the stored ``robot_sha256`` matches the stored URDF + TOML texts
-    and, when given, ``expected_sha256``; every dataset is present with the right dtype,
-    consistent shape and matching ``sha256``; x/y uniformly spaced, increasing and square;
-    r increasing; feasible only 0/1; q (and quality) finite exactly where feasible, NaN elsewhere.
+
+def _read(path: str | os.PathLike[str], witnesses: bool | str,
+          body: Any) -> Any:
+    """Open ``path`` and run ``body(f, p)``, turning every failure into a one-line
+    MapFormatError naming the file."""
+    if witnesses not in (True, False, "lazy"):
+        raise InputError(f"witnesses must be True, False or 'lazy', got {witnesses!r}")
+    p = Path(os.fspath(path))
+    if witnesses == "lazy":
+        p = p.resolve()
+    with _open(p) as f:
+        try:
+            return body(f, p)
+        except _Invalid as e:
+            raise MapFormatError(f"{p}: {e}") from None
+        except ReachmapError:
+            raise
+        except Exception as e:  # any h5py/numpy failure is a format error
+            raise MapFormatError(f"{p}: cannot read map ({_reason(e)})") from None
+
+
+def load_map(path: str | os.PathLike[str], height: float | None = None, *,
+             expected_sha256: str | None = None, force: bool = False,
+             witnesses: bool | str = True) -> ReachMap:
+    """Read and fully validate one layer of a map file.
+
+    All data of the layer is read eagerly, so checksum failures surface here. Checked: the
+    file is HDF5; ``schema_version`` is one of :data:`~reachmap.maps.READABLE_SCHEMAS`
+    (schema 1: every joint moving; schemas 1 and 2: one layer at target height 0); the
+    stored ``robot_sha256`` matches the stored URDF + TOML texts and, when given,
+    ``expected_sha256``; every dataset is present with the right dtype, consistent shape
+    and matching ``sha256``; x/y uniformly spaced, increasing and square; r increasing;
+    feasible only 0/1; q (and quality) finite exactly where feasible, NaN elsewhere.
 
     Args:
         path: the map file.
+        height: target height [m] of the layer to read: the layer within
+            :data:`~reachmap.maps.HEIGHT_TOL` of it (never a nearest layer farther away).
+            None: the file's only layer; a file of several layers needs it (or
+            :func:`load_stack`).
         expected_sha256: the :func:`robot_sha256` of the robot description in use; the
             map must have been built from it.
         force: load even if the schema version or the robot description differs (the
@@ -1173,21 +1449,29 @@ def load_map(path: str | os.PathLike[str], *, expected_sha256: str | None = None
             names the file and the dataset or attribute at fault).
         MapMismatchError: other schema version or other robot description (with the
             ``reachmap build`` command that rebuilds the map).
+        InputError: ``height`` is not within the tolerance of a layer, or is missing for a
+            file of several layers (the message names the layers).
     """
-    if witnesses not in (True, False, "lazy"):
-        raise InputError(f"witnesses must be True, False or 'lazy', got {witnesses!r}")
-    p = Path(os.fspath(path))
-    if witnesses == "lazy":
-        p = p.resolve()
-    with _open(p) as f:
-        try:
-            return _load(f, p, expected_sha256, force, witnesses)
-        except _Invalid as e:
-            raise MapFormatError(f"{p}: {e}") from None
-        except ReachmapError:
-            raise
-        except Exception as e:  # any h5py/numpy failure is a format error
-            raise MapFormatError(f"{p}: cannot read map ({_reason(e)})") from None
+    def body(f: h5py.File, p: Path) -> ReachMap:
+        root = _root(f, p, expected_sha256, force)
+        return _load_layer(f, p, root, _pick(p, root.heights, height), witnesses)
+
+    return _read(path, witnesses, body)
+
+
+def load_stack(path: str | os.PathLike[str], *, expected_sha256: str | None = None,
+               force: bool = False, witnesses: bool | str = True) -> MapStack:
+    """Read and validate every layer of a map file as a :class:`~reachmap.maps.MapStack`
+    (a one-layer file, and every schema 1 or 2 file, gives a stack of one layer).
+
+    Arguments and errors as :func:`load_map` (every layer is checked as it checks one).
+    """
+    def body(f: h5py.File, p: Path) -> MapStack:
+        root = _root(f, p, expected_sha256, force)
+        return MapStack(tuple(_load_layer(f, p, root, k, witnesses)
+                              for k in range(len(root.heights))))
+
+    return _read(path, witnesses, body)
 
 
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -1203,8 +1487,12 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     that cannot be checked),
     ``build`` (dict), ``joint_names`` (list), ``manipulation`` and ``observation`` (dicts
     with ``nx``, ``ny``, ``x_range``, ``y_range`` [m], ``resolution`` [m], and ``r`` [m]
-    for the observation map) and ``datasets`` (HDF5 path -> dict of ``shape``, ``dtype``,
-    ``chunks``, ``compression``, ``fletcher32``, ``units``, ``description``).
+    for the observation map; of layer 0 in a several-layer file), ``target_heights``
+    (list [m]; ``[0.0]`` for schema 1 and 2 files, None when unreadable), ``layers`` (one
+    dict per layer: ``target_height`` [m], ``group`` (``"/"`` or ``"/height_<k>"``),
+    ``manipulation``, ``observation`` as above, ``build`` (dict or None)) and ``datasets``
+    (HDF5 path -> dict of ``shape``, ``dtype``, ``chunks``, ``compression``,
+    ``fletcher32``, ``units``, ``description``).
 
     Raises:
         MapFormatError: the file cannot be read as HDF5 or an attribute cannot be parsed.
@@ -1259,27 +1547,50 @@ def _header(f: h5py.File, p: Path) -> dict[str, Any]:
 
     f.visititems(visit)
     h["datasets"] = datasets
-    for g in ("manipulation", "observation"):
-        info: dict[str, Any] = {}
-        for ax in ("x", "y"):
-            d = f.get(f"/{g}/{ax}")
-            if isinstance(d, h5py.Dataset) and d.ndim == 1 and d.shape[0] >= 1:
-                v = np.asarray(d[()], dtype=np.float64)
-                info[f"n{ax}"] = int(v.shape[0])
-                info[f"{ax}_range"] = (float(v[0]), float(v[-1]))
-                if ax == "x":
-                    info["resolution"] = float(v[1] - v[0]) if len(v) > 1 else None
-            else:
-                info[f"n{ax}"] = None
-                info[f"{ax}_range"] = None
-                if ax == "x":
-                    info["resolution"] = None
-        if g == "observation":
-            d = f.get("/observation/r")
-            info["r"] = (np.asarray(d[()], dtype=np.float64).tolist()
-                         if isinstance(d, h5py.Dataset) and d.ndim == 1 else None)
-        h[g] = info
+    heights: list[float] | None = [0.0]
+    if h["schema_version"] not in (1, 2):
+        d = f.get(_HEIGHTS)
+        heights = (np.asarray(d[()], dtype=np.float64).tolist()
+                   if isinstance(d, h5py.Dataset) and d.ndim == 1 and d.shape[0] >= 1 else None)
+    h["target_heights"] = heights
+    layers = []
+    for k, th in enumerate(heights or [None]):
+        prefix = _LAYER.format(k=k) if heights is not None and len(heights) > 1 else ""
+        ly: dict[str, Any] = {"target_height": th, "group": prefix or "/"}
+        for g in ("manipulation", "observation"):
+            ly[g] = _grid_info(f, f"{prefix}/{g}", g == "observation")
+        ly["build"] = h["build"]
+        if prefix:
+            b = f.get(f"{prefix}/build")
+            st = (_str_or_none(b.attrs.get("stats_json")) if isinstance(b, h5py.Group)
+                  else None)
+            ly["build"] = None if st is None else _from_json(f"{prefix}/build stats_json", st)
+        layers.append(ly)
+    h["layers"] = layers
+    h["manipulation"], h["observation"] = layers[0]["manipulation"], layers[0]["observation"]
     return h
+
+
+def _grid_info(f: h5py.File, g: str, radii: bool) -> dict[str, Any]:
+    info: dict[str, Any] = {}
+    for ax in ("x", "y"):
+        d = f.get(f"{g}/{ax}")
+        if isinstance(d, h5py.Dataset) and d.ndim == 1 and d.shape[0] >= 1:
+            v = np.asarray(d[()], dtype=np.float64)
+            info[f"n{ax}"] = int(v.shape[0])
+            info[f"{ax}_range"] = (float(v[0]), float(v[-1]))
+            if ax == "x":
+                info["resolution"] = float(v[1] - v[0]) if len(v) > 1 else None
+        else:
+            info[f"n{ax}"] = None
+            info[f"{ax}_range"] = None
+            if ax == "x":
+                info["resolution"] = None
+    if radii:
+        d = f.get(f"{g}/r")
+        info["r"] = (np.asarray(d[()], dtype=np.float64).tolist()
+                     if isinstance(d, h5py.Dataset) and d.ndim == 1 else None)
+    return info
 
 
 def _str_or_none(v: Any) -> str | None:

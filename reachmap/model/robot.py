@@ -20,6 +20,7 @@ added) and holds the resolved config. Every movable joint must be on the chain f
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field, replace
 
@@ -28,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from reachmap.config import RobotConfig
-from reachmap.errors import FrameNotFound, RobotModelError
+from reachmap.errors import ConfigError, FrameNotFound, RobotModelError
 from reachmap.model import mounts
 from reachmap.model.clearance import ArmSpheres, arm_spheres
 from reachmap.model.kinematics import Chain, Frame, extract_chain, extract_frame
@@ -59,6 +60,10 @@ class RobotModel:
         tool_joints, camera_joints: names of the joints (root first) that move the tool
             frame and the camera frame; today both are the arm's, but a camera on another
             chain (a head) would have its own.
+        target_height: height h [m] of the target plane above the ground the body stands
+            on (0: targets on the ground). Every pose of the model is expressed in the
+            target frame B: the body's ground frame raised by h, so that z = 0 is the
+            target plane; the ground (the collision slab under the feet) is at z = -h.
     """
 
     config: RobotConfig
@@ -74,6 +79,7 @@ class RobotModel:
     excluded_pairs: list[tuple[str, str]] = field(default_factory=list)
     tool_joints: tuple[str, ...] = ()
     camera_joints: tuple[str, ...] = ()
+    target_height: float = 0.0
     _coll: tuple | None = field(default=None, repr=False, compare=False)
     _spheres: ArmSpheres | None = field(default=None, repr=False, compare=False)
     _pool: tuple | None = field(default=None, repr=False, compare=False)
@@ -123,9 +129,16 @@ class RobotModel:
         hi = np.where(free, self.chain.upper, st)
         return replace(self, chain=replace(self.chain, lower=lo, upper=hi))
 
+    @property
+    def base_height(self) -> float:
+        """Height of the URDF root above the target plane [m]: ``body_height -
+        target_height``."""
+        return float(self.config.body_height) - self.target_height
+
     def T_B_root(self) -> pin.SE3:
-        """Pose of the URDF root in the body ground frame B."""
-        return pin.SE3(np.eye(3), np.array([0.0, 0.0, self.config.body_height]))
+        """Pose of the URDF root in B (the target frame: the body's ground frame raised by
+        :attr:`target_height`)."""
+        return pin.SE3(np.eye(3), np.array([0.0, 0.0, self.base_height]))
 
     def frame_pose(self, q: np.ndarray, frame: Frame | str) -> np.ndarray:
         """Pose in B of a frame computed with Pinocchio (reference path), (4, 4)."""
@@ -144,7 +157,7 @@ class RobotModel:
         """Spheres on the arm and the body's boxes, for the solver's clearance margin
         (:func:`reachmap.model.clearance.arm_spheres`; computed once)."""
         if self._spheres is None:
-            self._spheres = arm_spheres(self.model, self.geom, self.config.body_height)
+            self._spheres = arm_spheres(self.model, self.geom, self.base_height)
         return self._spheres
 
     @property
@@ -435,34 +448,50 @@ def resolve_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] |
                          tuple(j for j in cam_j if j not in locked_set), contact)
 
 
+MAX_TARGET_HEIGHT = 2.0
+"""Largest |target height| [m] a model accepts (raised beds, furrows, benches)."""
+
+
 def build_robot(urdf_text: str, config: RobotConfig, package_dirs: list[str] | None = None,
-                ) -> RobotModel:
+                target_height: float = 0.0) -> RobotModel:
     """Build a :class:`RobotModel` from URDF text and parameters (resolved first by
     :func:`resolve_robot` when the config has mounts or an auto body height).
+
+    ``target_height`` h [m]: the targets lie on the plane z = h above the ground the body
+    stands on (see :attr:`RobotModel.target_height`): the model's frame B is raised by h,
+    the ground slab stays under the feet. 0 (the default) builds the same model bit for
+    bit as before target heights existed.
 
     Raises:
         RobotModelError: the URDF does not parse, has unsupported joints, or joints that
             are neither on the arm's chains nor locked.
         FrameNotFound: a configured frame or locked joint does not exist.
+        ConfigError: ``target_height`` not finite or beyond :data:`MAX_TARGET_HEIGHT`.
     """
+    h = float(target_height)
+    if not math.isfinite(h) or abs(h) > MAX_TARGET_HEIGHT:
+        raise ConfigError(f"target height must be a number in [-{MAX_TARGET_HEIGHT:g}, "
+                          f"{MAX_TARGET_HEIGHT:g}] m, got {target_height!r}")
     res = resolve_robot(urdf_text, config, package_dirs)
     cfg, model, geom = res.config, res.model, res.geom
     body_height = float(cfg.body_height)
-    chain = extract_chain(model, body_height)
+    base = body_height - h  # the root above the target plane (h = 0: exactly body_height)
+    chain = extract_chain(model, base)
     tool = extract_frame(model, cfg.tool_frame)
     camera = extract_frame(model, cfg.camera_frame)
     mount = extract_frame(model, cfg.arm_mount)
     if tool.joint < 0:
         raise RobotModelError(f"tool_frame {tool.name!r} is not moved by any arm joint")
     # a camera frame fixed to the body (joint -1) is a body camera: R_o needs no joint
-    _add_ground(geom, body_height)
+    _add_ground(geom, body_height)  # under the feet, whatever the target plane
     excluded = _setup_collision_pairs(model, geom)
-    boxes = _body_boxes(model, geom, body_height)
+    boxes = _body_boxes(model, geom, base)
     return RobotModel(config=cfg, urdf_text=res.urdf_text, model=model, geom=geom,
                       chain=chain, tool=tool, camera=camera, mount=mount,
                       tool_axis=np.asarray(cfg.tool_axis, dtype=float),
                       body_boxes=boxes, excluded_pairs=excluded,
-                      tool_joints=res.tool_joints, camera_joints=res.camera_joints)
+                      tool_joints=res.tool_joints, camera_joints=res.camera_joints,
+                      target_height=h)
 
 
 GROUND = "ground"
@@ -470,8 +499,9 @@ _POOL_MIN = 64  # batches at least this large are checked by the thread pool
 
 
 def _add_ground(geom: pin.GeometryModel, body_height: float) -> None:
-    """A 20 m x 20 m slab under z = 0 of B, fixed to the body: nothing of the arm, the torch
-    or the camera may go below the ground."""
+    """A 20 m x 20 m slab under the ground the body stands on (``body_height`` [m] below the
+    root), fixed to the body: nothing of the arm, the torch or the camera may go below the
+    ground. (z = 0 of B when the target height is 0.)"""
     box = coal.Box(20.0, 20.0, 0.2)
     placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, -body_height - 0.1]))
     obj = pin.GeometryObject(GROUND, 0, 0, placement, box)

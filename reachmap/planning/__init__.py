@@ -8,6 +8,16 @@ Typical use (load the maps once, then plan, re-plan and query p at run time)::
     p = planner.probability(plan.k1, (1.5, 0.2, 0.25))  # reference evaluator of eq. (12)
     run = planner.replan(plan, observed_mpoi=(1.55, 0.1))
 
+The planners take one :class:`~reachmap.maps.ReachMap`: the maps of one target height. A
+map file built at several heights (``reachmap build --target-heights``) holds one layer per
+height; pick the one of the TROIs' height h [m] (within ``reachmap.maps.HEIGHT_TOL``,
+else an ``InputError`` naming the layers, never a nearest layer)::
+
+    reach_map = load_map(path, height=h)        # reachmap.io: reads that layer only
+    reach_map = load_stack(path).layer(h)       # or every layer, then one
+
+TROIs in a row at different heights: :func:`plan_layers` plans TROI i with planner i (one
+planner per layer).
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ from reachmap.planning.planners import (
     SearchConfig,
     Verifier,
     make_planner,
+    plan_layers,
 )
 from reachmap.planning.regions import (
     MapRegions,
@@ -57,6 +68,7 @@ __all__ = [
     "in_rm",
     "in_ro",
     "make_planner",
+    "plan_layers",
     "map_probability_grid",
     "probability_reference",
     "ring_probability_exact",

@@ -318,14 +318,17 @@ class _Planner:
         self._p_val: np.ndarray | None = None
 
     @classmethod
-    def from_map_file(cls, path: str, *, expected_sha256: str | None = None,
-                      force: bool = False, **kwargs: Any) -> _Planner:
-        """Load a map file once (``reachmap.io.hdf5.load_map``) and build a planner on it."""
+    def from_map_file(cls, path: str, *, height: float | None = None,
+                      expected_sha256: str | None = None, force: bool = False,
+                      **kwargs: Any) -> _Planner:
+        """Load a map file once (``reachmap.io.hdf5.load_map``) and build a planner on it;
+        ``height`` [m]: the target height of its TROIs (the layer of a file of several
+        heights; None: the file's only layer)."""
         from reachmap.io.hdf5 import load_map  # the map I/O module; imported only when used
         from reachmap.planning.regions import MapRegions
 
-        return cls(MapRegions(load_map(path, expected_sha256=expected_sha256, force=force)),
-                   **kwargs)
+        return cls(MapRegions(load_map(path, height=height, expected_sha256=expected_sha256,
+                                       force=force)), **kwargs)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -455,26 +458,11 @@ class _Planner:
         The x_b,kmax of TROI i is the midpoint between its centre and the next centre, with
         the yaw of the direction from this centre to the next one (the robot faces where it
         goes); after the last TROI it is the user's end pose. Each TROI starts from the
-        previous kmax.
+        previous kmax. Every TROI is planned on this planner's regions (one map layer, one
+        target height); :func:`plan_layers` plans each TROI on its own layer.
         """
-        tt = np.asarray(trois, dtype=float)
-        if tt.ndim != 2 or tt.shape[1] != 3 or len(tt) == 0:
-            raise InputError("trois must be a non-empty list of (x, y, r)")
-        cur = check_poses(start, "start pose")[0]
-        xe = check_poses(end, "end pose")[0]
-        plans = []
-        for i, t in enumerate(tt):
-            if i + 1 < len(tt):
-                nx = tt[i + 1]
-                dx, dy = nx[0] - t[0], nx[1] - t[1]
-                yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-12 else float(cur[2])
-                km = np.array([0.5 * (t[0] + nx[0]), 0.5 * (t[1] + nx[1]), yaw])
-            else:
-                km = xe
-            pl = self.plan(cur, t, km)
-            plans.append(pl)
-            cur = pl.kmax
-        return plans
+        n = len(trois) if isinstance(trois, (list, tuple, np.ndarray)) else 0
+        return plan_layers([self] * max(n, 1), start, trois, end)
 
     # ------------------------------------------------------------- execution
     def replan(self, plan: Plan, observed_mpoi: np.ndarray,
@@ -857,6 +845,49 @@ class CapmPlanner(_TwoStagePlanner):
 
     algorithm = "c"
     use_p = True
+
+
+def plan_layers(planners: Sequence[_Planner], start: np.ndarray,
+                trois: Sequence[np.ndarray] | np.ndarray, end: np.ndarray) -> list[Plan]:
+    """Plan several TROIs in a row, TROI i with ``planners[i]`` (paper IV-E).
+
+    The key states are chained as by :meth:`_Planner.plan_sequence` (which is this function
+    with one planner for every TROI). Use it for TROIs at different target heights: the
+    planner of TROI i works on the map layer of its height, e.g. ``make_planner("c",
+    MapRegions(stack.layer(h_i)))`` (:meth:`reachmap.maps.MapStack.layer`; one planner per
+    layer, shared by the TROIs of that height). The body's key states are poses on the
+    ground the body stands on, which every layer shares; only the targets' plane differs.
+
+    Args:
+        planners: one planner per TROI, shape (n,).
+        start: x_b,0 (x, y, yaw) [m, m, rad].
+        trois: (x_w, y_w, r_w) [m] per TROI, shape (n, 3).
+        end: x_b,kmax of the last TROI (x, y, yaw) [m, m, rad].
+
+    Raises:
+        InputError: malformed TROIs or poses, or not one planner per TROI.
+    """
+    tt = np.asarray(trois, dtype=float)
+    if tt.ndim != 2 or tt.shape[1] != 3 or len(tt) == 0:
+        raise InputError("trois must be a non-empty list of (x, y, r)")
+    if len(planners) != len(tt):
+        raise InputError(f"plan_layers needs one planner per TROI, got {len(planners)} "
+                         f"planners for {len(tt)} TROIs")
+    cur = check_poses(start, "start pose")[0]
+    xe = check_poses(end, "end pose")[0]
+    plans = []
+    for i, t in enumerate(tt):
+        if i + 1 < len(tt):
+            nx = tt[i + 1]
+            dx, dy = nx[0] - t[0], nx[1] - t[1]
+            yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-12 else float(cur[2])
+            km = np.array([0.5 * (t[0] + nx[0]), 0.5 * (t[1] + nx[1]), yaw])
+        else:
+            km = xe
+        pl = planners[i].plan(cur, t, km)
+        plans.append(pl)
+        cur = pl.kmax
+    return plans
 
 
 def make_planner(algorithm: str, regions: Regions, **kwargs: Any) -> _Planner:

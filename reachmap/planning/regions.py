@@ -320,7 +320,8 @@ class MapRegions:
         return {"kind": "maps", "robot": self.map.robot, "robot_sha256": self.map.robot_sha256,
                 "resolution": self.resolution, "radii": [float(v) for v in o.r],
                 "lookup": "nearest cell; TROI radius evaluated at the next larger bin",
-                "collision_checked": bool(self.map.collision_checked)}
+                "collision_checked": bool(self.map.collision_checked),
+                "target_height": float(self.map.target_height)}
 
 
 def _enclosing(pts: np.ndarray, h: float) -> np.ndarray:

@@ -178,9 +178,12 @@ def default_verifier(regions: Regions) -> tuple[Verifier, str]:
             why = "the map carries no URDF"
         else:
             try:
-                from reachmap.analysis.reach import epmc_verifier, robot_model_from_map
+                from reachmap.analysis.reach import epmc_verifier
+                from reachmap.model.registry import robot_from_texts
 
-                robot = robot_model_from_map(regions.map)
+                m = regions.map  # the robot at the map's target height (B on its plane)
+                robot = robot_from_texts(m.urdf_text, m.toml_text, where=f"map of {m.robot}",
+                                         target_height=float(m.target_height))
                 return epmc_verifier(robot, regions.map), "epmc_ik"
             except (ImportError, ReachmapError) as err:
                 why = " ".join(str(err).split())

@@ -41,7 +41,7 @@ from matplotlib.patches import Circle, Patch, Polygon
 from matplotlib.transforms import Affine2D
 
 from reachmap.errors import InputError, ReachmapError
-from reachmap.maps import ReachMap
+from reachmap.maps import MapStack, ReachMap
 
 if TYPE_CHECKING:  # pragma: no cover
     from reachmap.analysis.problem_types import ProblemType
@@ -259,7 +259,8 @@ def robot_for_map(m: ReachMap, robot: RobotModel | None = None) -> RobotModel | 
     """The robot a map was built for (rebuilt from the texts stored in the map), or None.
 
     ``robot`` is returned unchanged when given; None when the map stores no usable robot
-    (e.g. a synthetic map).
+    (e.g. a synthetic map). The robot is built at the map's target height (its frame B on
+    the target plane), so that side views put the arm where the map's witnesses are.
     """
     if robot is not None:
         return robot
@@ -268,7 +269,8 @@ def robot_for_map(m: ReachMap, robot: RobotModel | None = None) -> RobotModel | 
     from reachmap.model.registry import robot_from_texts
 
     try:
-        return robot_from_texts(m.urdf_text, m.toml_text)
+        return robot_from_texts(m.urdf_text, m.toml_text,
+                                target_height=float(m.target_height))
     except ReachmapError:
         return None
 
@@ -637,6 +639,49 @@ def plot_regions(m: ReachMap, r: float, robot: RobotModel | None = None,
                  f"{rk:.2f} m{asked} and R_m ({mm.resolution * 100:.0f} cm cells; {cam_txt})\n"
                  f"classifier: Type {pt.type} — {pt.explanation}; R_o {pt.area_o:.2f} m², "
                  f"R_m {pt.area_m:.2f} m², overlap {pt.area_overlap:.2f} m²", fontsize=11)
+    return fig
+
+
+def plot_layer_areas(stack: MapStack) -> Figure:
+    """R_m and R_o areas [m^2] against the target height, one point per layer of a map of
+    several target heights (``reachmap build --target-heights``; ``plot regions``).
+
+    Panels: (a) the R_m (EPMC) area; (b) the R_o (NSV) area per TROI radius, one line per
+    radius (darker blue: larger radius). x: the target height h [m] above the ground the
+    body stands on (negative: a furrow, positive: a raised bed).
+    """
+    if not isinstance(stack, MapStack):
+        raise InputError(f"plot_layer_areas needs a MapStack, got {type(stack).__name__}")
+    hs = np.array(stack.heights)
+    am = np.array([m.manipulation.area() for m in stack.layers])
+    radii = sorted({float(r) for m in stack.layers for r in m.observation.r})
+    fig = _new_figure((12.0, 4.8))
+    ax_m, ax_o = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    ax_m.plot(hs, am, "o-", color=RM_OUT, lw=2.2, label="R_m (EPMC)")
+    ax_m.fill_between(hs, 0, am, color=RM_FILL, alpha=0.5)
+    import matplotlib as mpl
+
+    cmap = mpl.colormaps["Blues"]
+    for i, r in enumerate(radii):
+        ao = []
+        for m in stack.layers:
+            k = np.nonzero(np.isclose(m.observation.r, r, atol=1e-9))[0]
+            ao.append(m.observation.area(int(k[0])) if len(k) else np.nan)
+        col = cmap(0.45 + 0.5 * (i / max(len(radii) - 1, 1)))
+        ax_o.plot(hs, ao, "o-", color=col, lw=1.6, ms=4, label=f"r = {r:.2f} m")
+    for ax, ttl in ((ax_m, "(a) R_m: where the tool reaches an MPOI on the plane z = h"),
+                    (ax_o, "(b) R_o per TROI radius: where the camera sees the whole TROI")):
+        ax.set_xlabel("target height h above the ground the body stands on [m]")
+        ax.set_ylabel("area [m²]")
+        ax.set_title(ttl, fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.set_xticks(hs)
+        ax.set_ylim(bottom=0)
+    ax_m.legend(loc="best", fontsize=8.5, frameon=False)
+    ax_o.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    res = stack.layers[0].manipulation.resolution
+    fig.suptitle(f"Inverse-reachability areas of {stack.robot} against the target height "
+                 f"({len(hs)} layers, {100 * res:.0f} cm cells)", fontsize=11)
     return fig
 
 
