@@ -36,6 +36,7 @@ _CACHING = (r"(?:\w+\.)*(?:njit|jit|vectorize|guvectorize|cfunc|stencil)\s*\("
 _CACHED_KERNEL = re.compile(r"^[ \t]*@" + _CACHING, re.MULTILINE)  # as a decorator
 _CACHING_CALL = re.compile(r"(?<![@\w.])" + _CACHING)  # as a call: a decorator factory
 _COMMENT_LINE = re.compile(r"^[ \t]*#[^\n]*$", re.MULTILINE)
+_CACHE_TRUE = re.compile(r"cache\s*=\s*True")  # a module without it caches nothing
 _TOP_NAME = re.compile(r"^(?:def|class)\s+(\w+)", re.MULTILINE)
 
 STAMP = "reachmap-kernels.sha256"
@@ -55,20 +56,24 @@ def kernel_modules(pkg_dir: Path) -> tuple[str, ...]:
     Comment lines are ignored; a docstring that shows such a call counts (harmless: the
     module's edits then also refresh the caches).
     """
-    codes = {}
+    raw = {}
     for p in sorted(pkg_dir.rglob("*.py")):
         try:
-            codes[p.relative_to(pkg_dir).as_posix()] = _COMMENT_LINE.sub(
-                "", p.read_text(encoding="utf-8"))
+            raw[p.relative_to(pkg_dir).as_posix()] = p.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError):
             continue
-    found = {m for m, code in codes.items() if _CACHED_KERNEL.search(code)}
-    factories = {m for m, code in codes.items() if _CACHING_CALL.search(code)}
-    names = {n for m in factories for n in _TOP_NAME.findall(codes[m])}
+    # cheap tests first (this runs at every start): the patterns are tried, on the code
+    # without its comment lines, only where their plain text occurs at all
+    caching = {m: _COMMENT_LINE.sub("", t) for m, t in raw.items()
+               if "cache" in t and _CACHE_TRUE.search(t)}
+    found = {m for m, code in caching.items() if _CACHED_KERNEL.search(code)}
+    factories = {m for m, code in caching.items() if _CACHING_CALL.search(code)}
+    names = {n for m in factories for n in _TOP_NAME.findall(caching[m])}
     if names:
         deco = re.compile(r"^[ \t]*@(?:\w+\.)*(?:" + "|".join(sorted(names)) + r")\b",
                           re.MULTILINE)
-        found |= {m for m, code in codes.items() if deco.search(code)}
+        found |= {m for m, t in raw.items() if any(n in t for n in names)
+                  and deco.search(_COMMENT_LINE.sub("", t))}
     return tuple(sorted(found | factories))
 
 
