@@ -317,10 +317,10 @@ def test_sweep_command_errors_exit_2(tmp_path, capsys, monkeypatch):
     assert err.count("\n") == 1 and "'camera.fz' does not exist" in err
     assert _main.main(["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path)]) == 2
     assert "cannot read sweep file" in capsys.readouterr().err
-    # designs that fail are rows, not a failed command (nothing is built here)
+    # designs that fail are rows (exit 1: a script sees it), not an error (nothing is built)
     p.write_text('robot = "spot_z1"\nresolution = 0.08\nr = [0.25]\n[grid]\n'
                  'body_height = [0.8]\n')
-    assert _main.main(["sweep", str(p), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    assert _main.main(["sweep", str(p), "--out", str(tmp_path / "o"), "--no-progress"]) == 1
     text = capsys.readouterr().out
     assert "1 designs of spot_z1 over body_height" in text
     assert re.search(r"000-[0-9a-f]{8}  0\.8 .*error: .*legs cannot reach", text)

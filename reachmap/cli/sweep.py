@@ -17,7 +17,8 @@ from reachmap.errors import InputError
 
 def cmd_sweep(a: argparse.Namespace) -> int:
     """``reachmap sweep``: parse the sweep file, build the missing designs (serially here,
-    or on a Dask cluster), print the summary table."""
+    or on a Dask cluster), print the summary table. Exit 0 when every design is built, 1
+    when some failed (their rows say why; the others are built), 2 on a bad sweep file."""
     from reachmap.builder.distributed import open_client
     from reachmap.sweep import load_sweep, run_sweep, summary_table
 
@@ -39,7 +40,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     print(f"{len(rows) - len(failed)} of {len(rows)} designs ok"
           + (f", {len(failed)} failed (their error is in the table's error column)"
              if failed else "") + f"; table {out / 'designs.csv'}")
-    return 0
+    return 1 if failed else 0  # a script sees that designs failed; run again to retry them
 
 
 def cmd_plot_sweep(a: argparse.Namespace) -> int:
