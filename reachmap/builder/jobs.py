@@ -173,23 +173,28 @@ def run_jobs(jobs: Sequence[BuildJob], paths: Sequence[str | os.PathLike[str]], 
     if len(set(ps)) != len(ps):
         raise ConfigError("run_jobs: two jobs write the same file")
     out: list[JobOutcome | None] = [None] * len(jobs)
-    todo = []
-    for i, (job, p) in enumerate(zip(jobs, ps, strict=True)):
+
+    def settle(i: int) -> bool:
+        """Outcome of job i without a build (its file kept, or its robot refused)."""
+        job, p = jobs[i], ps[i]
         if p.exists() and not overwrite:
             out[i] = JobOutcome(job.name, p, skipped=True)
         elif check and (err := _check_job(job, keep_going)) is not None:
             out[i] = JobOutcome(job.name, p, err)
         else:
-            todo.append(i)
-            continue
+            return False
         if on_done is not None:
             on_done(out[i])
-    if client is None:
-        for i in todo:
-            out[i] = _run_serial(jobs[i], ps[i], progress, keep_going)
-            if on_done is not None:
-                on_done(out[i])
-    else:
+        return True
+
+    if client is None:  # in order: each job checked just before its build
+        for i in range(len(jobs)):
+            if not settle(i):
+                out[i] = _run_serial(jobs[i], ps[i], progress, keep_going)
+                if on_done is not None:
+                    on_done(out[i])
+    else:  # every robot checked here before anything is submitted
+        todo = [i for i in range(len(jobs)) if not settle(i)]
         _run_dask(client, [jobs[i] for i in todo], [ps[i] for i in todo], progress,
                   keep_going, todo, out, on_done)
     return [o for o in out if o is not None]

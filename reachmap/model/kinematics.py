@@ -333,9 +333,15 @@ def run_rows(kernel, args: tuple, n: int, min_rows: int = 1) -> None:
     futures = [_pool(nt - 1).submit(work) for _ in range(nt - 1)]
     try:
         work()
-    finally:
+    except BaseException:  # Ctrl-C (or an error) here: let the threads end, keep this one
         for f in futures:
-            f.result()
+            try:
+                f.result()
+            except Exception:  # noqa: BLE001, S110 - a consequence of the interrupt
+                pass
+        raise
+    for f in futures:
+        f.result()
 
 
 def chain_args(chain: Chain) -> tuple:
