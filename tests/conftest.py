@@ -1,4 +1,12 @@
-"""Shared fixtures: robots are loaded once per session; a small real map is built once."""
+"""Shared fixtures: robots are loaded once per session; a small real map is built once (once
+per worker under ``pytest -n``).
+
+With pytest-xdist (``pytest -n 2``; pyproject.toml's addopts choose ``--dist loadgroup``),
+:func:`pytest_collection_modifyitems` puts every test that uses a module-scoped fixture
+(autouse ones included) in its module's ``xdist_group``: those tests run on one worker, so
+a module's expensive fixture (a build, a cluster) is made once and a module's tallies
+(test_faults.py, test_cli_fuzz.py) see all of its tests. Without ``-n`` the mark is inert.
+"""
 
 from __future__ import annotations
 
@@ -55,3 +63,16 @@ def small_map_file(small_map, tmp_path_factory):
 @pytest.fixture()
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Group the tests that share a module-scoped fixture by module (see the module's
+    docstring); without xdist the mark is inert."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        if any(defs and defs[-1].scope == "module"
+               for defs in (info.name2fixturedefs.get(n) for n in info.names_closure)):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))

@@ -64,20 +64,32 @@ def _build(src, robot):
 
 
 @pytest.fixture(scope="module")
-def head(tmp_path_factory):
+def head_robot(tmp_path_factory):
+    """(source, robot) of the pan-tilt head robot (no build)."""
     stow = '[stow_joints]\nj2 = -0.5\nhead_tilt = 0.7\n'
-    src, robot = _robot(tmp_path_factory.mktemp("head"), HEAD_CAMERA, head=True, stow=stow)
+    return _robot(tmp_path_factory.mktemp("head"), HEAD_CAMERA, head=True, stow=stow)
+
+
+@pytest.fixture(scope="module")
+def body_robot(tmp_path_factory):
+    """(source, robot) of the robot with a camera on the body (no build)."""
+    return _robot(tmp_path_factory.mktemp("body"), _body_camera(), head=False)
+
+
+@pytest.fixture(scope="module")
+def head(head_robot):
+    src, robot = head_robot
     return src, robot, _build(src, robot)
 
 
 @pytest.fixture(scope="module")
-def body(tmp_path_factory):
-    src, robot = _robot(tmp_path_factory.mktemp("body"), _body_camera(), head=False)
+def body(body_robot):
+    src, robot = body_robot
     return src, robot, _build(src, robot)
 
 
-def test_each_map_solves_over_its_chain(head):
-    _, robot, _ = head
+def test_each_map_solves_over_its_chain(head_robot):
+    _, robot = head_robot
     assert robot.map_joints("manipulation") == ("j1", "j2", "j3")
     assert robot.map_joints("observation") == ("head_pan", "head_tilt")
     rm, ro = robot.for_map("manipulation"), robot.for_map("observation")
@@ -93,6 +105,7 @@ def test_each_map_solves_over_its_chain(head):
     assert np.array_equal(ro.chain.lower[hd], robot.chain.lower[hd])
 
 
+@pytest.mark.slow  # a build and the re-check of its witnesses
 def test_a_head_camera_map_holds_the_arm_stowed_and_its_witnesses_hold(head, tmp_path):
     src, robot, m = head
     assert m.moving_joints("manipulation") == ("j1", "j2", "j3")
@@ -111,6 +124,7 @@ def test_a_head_camera_map_holds_the_arm_stowed_and_its_witnesses_hold(head, tmp
     assert rep.ok, rep.describe()
 
 
+@pytest.mark.slow  # a build, and NSV on every cell
 def test_a_body_camera_needs_no_joint_and_its_map_is_the_closed_form(body):
     """R_o of a camera fixed to the body is where NSV holds for that one camera pose: the
     build (every joint held at its stow value) against NSV evaluated on every cell."""
@@ -137,10 +151,10 @@ def test_a_hand_camera_robot_is_unchanged(spot):
     assert spot.for_map("manipulation") is spot and spot.for_map("observation") is spot
 
 
-def test_robot_check_reports_the_camera_chain_and_no_tool_alignment_for_a_head(head):
+def test_robot_check_reports_the_camera_chain_and_no_tool_alignment_for_a_head(head_robot):
     from reachmap.model.check import check_robot
 
-    src, robot, _ = head
+    src, robot = head_robot
     rep = check_robot(src, robot)
     assert [j.name for j in rep.camera_joints] == ["head_pan", "head_tilt"]
     assert not [w for w in rep.warnings if "look along the tool" in w]
@@ -148,7 +162,8 @@ def test_robot_check_reports_the_camera_chain_and_no_tool_alignment_for_a_head(h
     assert "head_pan" in text and "head_tilt" in text
 
 
-def test_the_turn_pass_turns_the_first_revolute_joint_of_the_camera_chain(head, body, spot):
+def test_the_turn_pass_turns_the_first_revolute_joint_of_the_camera_chain(head_robot, body_robot,
+                                                                         spot):
     from reachmap.builder._context import _Build
 
     def turn_joint(robot):
@@ -157,7 +172,7 @@ def test_the_turn_pass_turns_the_first_revolute_joint_of_the_camera_chain(head, 
         return b.turn_joint()
 
     assert turn_joint(spot) == 0  # a hand camera: the arm's base (the default map's)
-    _, robot, _ = head
+    _, robot = head_robot
     assert robot.joint_names[turn_joint(robot)] == "head_pan"
-    _, robot, _ = body
+    _, robot = body_robot
     assert turn_joint(robot) is None  # a body camera: nothing to turn

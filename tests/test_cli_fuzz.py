@@ -12,6 +12,7 @@ members. Counts are printed at the end of the module and written as JSON to
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import json
@@ -87,6 +88,9 @@ def _no_real_work():
 
 NO_MAP = "/nonexistent/reachmap-fuzz.h5"
 OUT_DIR = Path(tempfile.mkdtemp(prefix="reachmap-fuzz-"))  # a valid --out; never written
+# removed by _no_real_work; also at exit, for a process that imports this module without
+# running it (a pytest -n worker given other tests, a -m selection without them)
+atexit.register(shutil.rmtree, OUT_DIR, True)
 # Arguments that make a command valid apart from the option under test. A bad value that
 # slips through then fails on the missing map file, whose message does not name the option.
 BASE: dict[str, list[str]] = {

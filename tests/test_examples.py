@@ -160,10 +160,10 @@ def test_builds_a_missing_map_once_then_loads_it(tmp_path, capsys):
 
     p = tmp_path / "maps" / "spot.h5"
     cfg = BuildConfig(n_samples=20_000, seed=1)
-    grid = {"resolution": 0.05, "r_min": 0.20, "r_max": 0.30, "r_step": 0.10}
+    grid = {"resolution": 0.10, "r_min": 0.20, "r_max": 0.30, "r_step": 0.10}  # 10 cm: fast
     m = load_or_build_map("spot_z1", p, config=cfg, progress=False, **grid)
     err = capsys.readouterr().err
-    assert f"{p} not found: building the spot_z1 maps (5 cm cells, 2 TROI radii)" in err
+    assert f"{p} not found: building the spot_z1 maps (10 cm cells, 2 TROI radii)" in err
     assert "roughly" in err and f"wrote {p}" in err
     assert sorted(os.listdir(p.parent)) == ["spot.h5"]  # checkpoints removed, no tmp file
     assert m.manipulation.feasible.any() and m.observation.feasible.any()
@@ -184,10 +184,10 @@ def test_builds_a_missing_map_once_then_loads_it(tmp_path, capsys):
 def test_overwrite_replaces_a_stale_map_by_a_build(tmp_path, capsys):
     from reachmap.builder import BuildConfig
 
-    p = save_map(_tiny_map(toml_extra="\n# stale\n"), tmp_path / "spot.h5")
+    p = save_map(_tiny_map(resolution=0.10, toml_extra="\n# stale\n"), tmp_path / "spot.h5")
     cfg = BuildConfig(n_samples=20_000, seed=1)
     m = load_or_build_map("spot_z1", p, config=cfg, progress=False, overwrite=True,
-                          resolution=0.05, r_min=0.20, r_max=0.30, r_step=0.10)
+                          resolution=0.10, r_min=0.20, r_max=0.30, r_step=0.10)
     assert "rebuilding it (overwrite=True)" in capsys.readouterr().err
     assert m.robot_sha256 == read_robot("spot_z1").sha256
     assert load_map(p, expected_sha256=m.robot_sha256).manipulation.feasible.any()

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
+import json
 
 import numpy as np
 import pytest
@@ -40,9 +43,24 @@ def other(small_map):
 
 
 @pytest.fixture(scope="module")
-def two_floods(spot, spot_source):
-    return build_maps(spot, spot_source.urdf_text, spot_source.toml_text, spot_source.sha256,
-                      _cfg(1, floods=2))
+def cli_two_floods(tmp_path_factory):
+    """``reachmap build --floods 2`` on the small map's grid (seed 1): the output file, what
+    the command printed, and the map read back. The CLI's build is
+    :func:`~reachmap.builder.build_maps` with ``floods=2`` (with checkpoints, as every file
+    build), so the merge test below checks the very map a user gets."""
+    out = tmp_path_factory.mktemp("floods") / "two.h5"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["build", "--resolution", "0.04", "--r-min", "0.2", "--r-max", "0.3",
+                   "--r-step", "0.1", "--samples", "30000", "--seed", "1", "--floods", "2",
+                   "--out", str(out), "--no-progress"])
+    assert rc == 0
+    return out, buf.getvalue(), load_map(out)
+
+
+@pytest.fixture(scope="module")
+def two_floods(cli_two_floods):
+    return cli_two_floods[2]
 
 
 @pytest.fixture(scope="module")
@@ -102,16 +120,13 @@ def test_merge_refuses_maps_it_cannot_align(small_map, other):
 
 
 @pytest.mark.slow
-def test_cli_build_with_floods(tmp_path, capsys, two_floods):
-    out = tmp_path / "two.h5"
-    rc = main(["build", "--resolution", "0.04", "--r-min", "0.2", "--r-max", "0.3",
-               "--r-step", "0.1", "--samples", "30000", "--seed", "1", "--floods", "2",
-               "--out", str(out), "--no-progress"])
-    assert rc == 0
-    assert "of 2 builds merged, seeds 1, 2" in capsys.readouterr().out
+def test_cli_build_with_floods(cli_two_floods):
+    """The CLI builds exactly the API's ``BuildConfig(floods=2)`` (every field of the
+    stored config), says so, and leaves no checkpoint behind."""
+    out, printed, m = cli_two_floods
+    assert "of 2 builds merged, seeds 1, 2" in printed
     assert not out.with_name(out.name + ".partial").exists()  # checkpoints removed
-    m = load_map(out)
-    assert np.array_equal(m.observation.q, two_floods.observation.q, equal_nan=True)
+    assert m.config["build"] == json.loads(json.dumps(_cfg(1, floods=2).to_dict()))
     assert m.config["build"]["floods"] == 2
 
 

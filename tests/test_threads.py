@@ -75,11 +75,13 @@ def test_numba_picks_tbb_after_configure():
     threading layer; without it numba falls back to OpenMP in this virtual environment."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
     layers = {}
-    for how in ("configure", "import"):
-        r = subprocess.run([sys.executable, "-c", _LAYER, how], env=env, capture_output=True,
-                           text=True, timeout=300)
-        assert r.returncode == 0, r.stderr[-2000:]
-        layers[how] = r.stdout.strip().splitlines()[-1]
+    procs = {how: subprocess.Popen([sys.executable, "-c", _LAYER, how], env=env, text=True,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for how in ("configure", "import")}  # both at once: independent processes
+    for how, p in procs.items():
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err[-2000:]
+        layers[how] = out.strip().splitlines()[-1]
     assert layers["configure"] == ("tbb" if HAS_TBB_WHEEL else "omp")
     import ctypes.util
 

@@ -156,6 +156,7 @@ def test_collision_check_matches_fresh_geometry_data(small_map, spot):
     assert np.array_equal(ck.collides(Q), truth)
 
 
+@pytest.mark.slow  # a whole map re-checked with its collisions
 def test_corrupted_witnesses_are_reported(clean_map, spot):
     """Six planted faults, each found, with the right check, and nothing else."""
     small_map = clean_map
@@ -193,15 +194,24 @@ def test_torch_inside_a_leg_fails_the_recheck(clean_map, spot, monkeypatch):
     """A witness with the torch 4.7 cm inside a leg box (one that coal's default collision
     requests called free) fails the collision check, through the collision query and,
     with that query blinded, through the signed distance alone."""
-    mm = clean_map.manipulation
+    mm, om = clean_map.manipulation, clean_map.observation
     a = tuple(interior(mm.feasible)[0])
-    mq = mm.q.copy()
+    # that witness alone (the others pass: test_corrupted_witnesses_are_reported re-checks
+    # a whole map with planted faults): two re-checks of one configuration, not of the map
+    mf = np.zeros_like(mm.feasible)
+    mf[a] = True
+    mq = np.full_like(mm.q, np.nan)
     mq[a] = TORCH_IN_LEG[3][1]
-    bad = with_layers(clean_map, mq=mq)
-    got = failed_cells(V.recheck_witnesses(bad))
+    bad = with_layers(clean_map, mf=mf, mq=mq, mqual=np.where(mf, mm.quality, np.nan),
+                      of=np.zeros_like(om.feasible), oq=np.full_like(om.q, np.nan),
+                      oqual=np.full_like(om.quality, np.nan))
+    rep = V.recheck_witnesses(bad)
+    got = failed_cells(rep)
+    assert set(got) == {("R_m", a)} and rep.manipulation.checked == 1
     assert "collision" in got[("R_m", a)]
     monkeypatch.setattr(V._Checker, "collides", lambda self, Q: np.zeros(len(Q), bool))
     rep = V.recheck_witnesses(bad)
+    assert set(failed_cells(rep)) == {("R_m", a)}
     assert "collision" in failed_cells(rep)[("R_m", a)]
     assert rep.manipulation.worst["clearance"]["value"] < -0.04
     assert any("penetration" in f.detail for f in rep.manipulation.failures)
@@ -221,6 +231,7 @@ def _tip_distances_and_angles(spot, m):
     return [tuple(c) for c in cells], np.array(d), np.array(a)
 
 
+@pytest.mark.slow  # FK and NSV of every witness, then a re-check
 def test_thresholds_come_from_the_maps_own_toml_and_are_sharp(small_map, spot):
     """Tighten eps_max / the pointing tolerance / delta in the *stored* TOML to just below
     the extreme witness: exactly the witnesses beyond the new threshold fail."""
@@ -277,6 +288,7 @@ def _cleared(m: ReachMap) -> tuple[ReachMap, np.ndarray, np.ndarray]:
     return m2, rm, ro
 
 
+@pytest.mark.slow  # 40 independent searches
 def test_planted_false_negatives_are_found(small_map):
     """After clearing every border cell, every candidate is a planted false negative (its
     builder witness passes the re-check): the estimator must report a high rate."""
@@ -475,6 +487,7 @@ def test_cross_check_refuses_another_robot(clean_map):
         V.cross_check_border(clean_map, other)
 
 
+@pytest.mark.slow  # a whole map re-checked, then cross-checked
 def test_validate_cli_against(clean_map_file, capsys):
     code = main(["validate", str(clean_map_file), "--samples", "0", "--against",
                  str(clean_map_file)])
