@@ -64,10 +64,11 @@ def parse_numbers(text: str, n: int, what: str, names: str) -> list[float]:
 
 
 def parse_pose(text: str, what: str) -> np.ndarray:
-    """``x,y,yaw`` [m, m, rad] -> array (3,)."""
-    import numpy as np
+    """``x,y,yaw`` [m, m, rad] -> array (3,): :func:`reachmap.field.parse_pose` (the one
+    definition; imported here, not when the CLI starts)."""
+    from reachmap.field import parse_pose as _parse_pose
 
-    return np.array(parse_numbers(text, 3, what, "x,y,yaw"))
+    return _parse_pose(text, what)
 
 
 def parse_troi(text: str, what: str = "--troi", height: float = 0.0) -> np.ndarray:
