@@ -642,7 +642,9 @@ def check_auto_height(contact: GroundContact) -> float:
 
 # ---------------------------------------------------------------------- the stored TOML
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """``v`` (bool, int, float, str or a list of them) as a TOML value; ConfigError for
+    anything else or a non-finite float."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -654,7 +656,7 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return json.dumps(v, ensure_ascii=False)  # a valid TOML basic string
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise ConfigError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -675,10 +677,10 @@ def dump_toml(d: dict[str, Any], header: str = "") -> str:
         if isinstance(v, dict):
             tables.append((k, v))
         elif v is not None:
-            lines.append(f"{toml_key(k)} = {_toml_value(v)}")
+            lines.append(f"{toml_key(k)} = {toml_value(v)}")
     for k, t in tables:
         lines += ["", f"[{toml_key(k)}]"]
-        lines += [f"{toml_key(kk)} = {_toml_value(vv)}" for kk, vv in t.items()
+        lines += [f"{toml_key(kk)} = {toml_value(vv)}" for kk, vv in t.items()
                   if vv is not None and not isinstance(vv, dict)]
     return "\n".join(lines) + "\n"
 

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from reachmap.errors import ConfigError, ReachmapError
+from reachmap.io.hdf5 import _umask  # the process umask, read without changing it
 from reachmap.sweep._spec import Design, SweepSpec, format_value
 
 CSV_NAME = "designs.csv"
@@ -155,17 +156,6 @@ def read_rows(out_dir: str | Path) -> list[Row]:
             raise ConfigError(f"{p}: bad index {raw.get('index')!r}") from None
         rows.append(row)
     return rows
-
-
-def _umask() -> int:
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0o022
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

@@ -41,6 +41,7 @@ from typing import Any
 
 from reachmap.config import CameraMount, TaskConfig, ToolMount
 from reachmap.errors import ConfigError, ReachmapError, choices
+from reachmap.model.mounts import toml_value
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -210,22 +211,6 @@ def format_value(v: Any) -> str:
     return str(v)
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ConfigError(f"cannot write {v!r} to TOML")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ConfigError(f"cannot write {type(v).__name__} to TOML")
-
-
 def _like(v: Any, base: Any) -> Any:
     """``v`` in the type of ``base``: an int where the base is an int and ``v`` whole
     (image sizes), a float where the base is a float; lists element-wise."""
@@ -318,7 +303,7 @@ def set_toml_values(text: str, updates: dict[str, Any], header: str = "",
             last_line[table] = len(out)
             if path in updates:
                 _, comment = _split_comment(mk.group("rest"))
-                line = mk.group("lead") + _toml_value(updates[path]) + (
+                line = mk.group("lead") + toml_value(updates[path]) + (
                     "  " + comment if comment else "")
                 done.add(path)
         out.append(line)
@@ -329,7 +314,7 @@ def set_toml_values(text: str, updates: dict[str, Any], header: str = "",
         if p in done:
             continue
         table, _, key = p.rpartition(".")
-        kv = f"{_key(key)} = {_toml_value(v)}"
+        kv = f"{_key(key)} = {toml_value(v)}"
         if not table:
             at = min(last_line.get("", -1) + 1, first_table)
             inserts.setdefault(at, []).append(kv)
