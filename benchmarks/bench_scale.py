@@ -92,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--map", default="maps/spot_z1.h5",
                     help="a default 1 cm map whose recorded times size the paper tasks")
+    ap.add_argument("--threads-per-worker", type=int, default=None,
+                    help="threads of each local worker (default: the cores shared out, so "
+                         "1 worker has 2 numba threads on 2 cores; 1 measures the scaling "
+                         "per core)")
+    ap.add_argument("--sweep-only", action="store_true", help="only the sweep ratio")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
 
@@ -116,22 +121,27 @@ def main(argv: list[str] | None = None) -> int:
         t_m = _timed(lambda: _compute_part(_PartTask(singles[1], 0, 0, "manipulation")))
         t_o = _timed(lambda: _compute_part(_PartTask(singles[1], 0, 0, "observation")))
         for r in range(a.runs):
-            with open_client(workers=1) as c:
+            tpw = a.threads_per_worker
+            with open_client(workers=1, threads=tpw) as c:
                 c.wait_for_workers(1)
                 res["sweep_w1"].append(_run(jobs, c, folder))
-            with open_client(workers=2) as c:
+            with open_client(workers=2, threads=tpw) as c:
                 c.wait_for_workers(2)
                 res["sweep_w2"].append(_run(jobs, c, folder))
+                if a.sweep_only:
+                    continue
                 res["three_w2"].append(_run([three], c, folder))
                 res["singles_w2"].append(sum(_run([s], c, folder) for s in singles))
                 if r == 0:
                     overhead = _overhead(c)
+            if a.sweep_only:
+                continue
             res["three_serial"].append(_run([three], None, folder))
             res["singles_serial"].append(sum(_run([s], None, folder) for s in singles))
             print(f"run {r + 1}/{a.runs}: " + ", ".join(f"{k} {v[-1]:.1f} s"
                                                       for k, v in res.items()),
                   file=sys.stderr, flush=True)
-    med = {k: statistics.median(v) for k, v in res.items()}
+    med = {k: statistics.median(v) if v else float("nan") for k, v in res.items()}
     # the paper simulation: 1 cm, 5 heights, 50 designs, 16 workers
     size_from = f"scaled from {t_m:.1f} / {t_o:.1f} s here by the cells"
     p_m, p_o = t_m * (a.resolution / 0.01) ** 2, t_o * (a.resolution / 0.01) ** 2
@@ -147,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     sixteen = _lpt(tasks, 16, overhead)
     out = {
         "resolution_m": a.resolution, "designs": a.designs, "runs": a.runs,
+        "threads_per_worker": a.threads_per_worker,
         "load_before": load0, "load_after": os.getloadavg(),
         "medians_s": med,
         "sweep_speedup_w2_vs_w1": med["sweep_w1"] / med["sweep_w2"],

@@ -41,7 +41,7 @@ def local_cluster_threads(workers: int, cpus: int | None = None) -> int:
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None,
-                timeout: float = 30.0) -> Iterator[Any]:
+                timeout: float = 30.0, threads: int | None = None) -> Iterator[Any]:
     """A Dask client for a build, or None (no ``workers`` and no ``scheduler``: build in
     this process, serially).
 
@@ -51,6 +51,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         scheduler: the address of a running scheduler (``tcp://HOST:PORT``); its workers
             need reachmap installed (the robot's texts travel with the tasks).
         timeout: seconds to wait for the scheduler [s].
+        threads: threads per worker of a local cluster (default
+            :func:`local_cluster_threads`: the cores shared out).
 
     Raises:
         ConfigError: both given, or ``workers`` < 1.
@@ -77,8 +79,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         return
     if workers is None or workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {workers}")
-    cluster = dd.LocalCluster(n_workers=workers, threads_per_worker=local_cluster_threads(
-        workers), processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+    if threads is not None and threads < 1:
+        raise ConfigError(f"threads per worker must be at least 1, got {threads}")
+    cluster = dd.LocalCluster(
+        n_workers=workers, threads_per_worker=threads or local_cluster_threads(workers),
+        processes=True, dashboard_address=None, silence_logs=logging.ERROR)
     try:
         with dd.Client(cluster) as client:
             yield client
