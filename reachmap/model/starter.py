@@ -256,17 +256,17 @@ def starter_toml(urdf: str, mount: str | None = None, tool_parent: str | None = 
         f"{', '.join(chain)}.")
     if mount_guessed or tool_parent_guessed:
         add("# (guessed: pass --mount FRAME and --tool-parent FRAME to choose)")
-    add(f"name = {mounts._toml_value(name)}")
+    add(f"name = {mounts.toml_value(name)}")
     add("description = \"\"")
-    add(f"urdf = {mounts._toml_value(urdf_value)}")
+    add(f"urdf = {mounts.toml_value(urdf_value)}")
     add("# body_height: \"auto\" puts the lowest point of the collision geometry fixed to the "
         "body (locked")
     add(f"# joints at their values below) on the ground; {height_note}")
     add(f"body_height = {body_height}")
-    add(f"arm_mount = {mounts._toml_value(mount)}")
+    add(f"arm_mount = {mounts.toml_value(mount)}")
     add("")
     add("[tool]  # TEMPLATE: the tool reachmap adds to the URDF; edit to your tool")
-    add(f"parent = {mounts._toml_value(tool_parent)}")
+    add(f"parent = {mounts.toml_value(tool_parent)}")
     add("xyz = [0.0, 0.0, 0.0]  # start of the tool in the parent link [m]")
     add("rpy = [0.0, 0.0, 0.0]  # the tool frame in the parent link [rad]")
     add(f"axis = {_list(cfg.tool.axis if cfg.tool else axis)}  # the tool axis in the tool "
@@ -275,12 +275,12 @@ def starter_toml(urdf: str, mount: str | None = None, tool_parent: str | None = 
     add("radius = 0.015  # collision cylinder from xyz to the tip [m]")
     add("")
     add("[camera]  # TEMPLATE: a D435 colour camera 5 cm beside the tool, looking along it")
-    add(f"model = {mounts._toml_value(TEMPLATE_CAMERA.model)}")
+    add(f"model = {mounts.toml_value(TEMPLATE_CAMERA.model)}")
     for k in ("width", "height"):
         add(f"{k} = {getattr(TEMPLATE_CAMERA, k)}")
     for k in ("fx", "fy", "cx", "cy"):
         add(f"{k} = {_fmt(getattr(TEMPLATE_CAMERA, k))}")
-    add(f"parent = {mounts._toml_value(tool_parent)}")
+    add(f"parent = {mounts.toml_value(tool_parent)}")
     add(f"xyz = {_list(cam_xyz)}  # optical centre in the parent link [m]")
     add(f"rpy = {_list(cam_rpy)}  # optical frame (z forward, x right, y down) in the parent")
     add("size = [0.025, 0.09, 0.025]  # collision box: depth along the view, width, height [m]")
