@@ -229,6 +229,21 @@ def build_maps(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: 
         warm.stop()
 
 
+def flood_config(cfg: BuildConfig, flood: int, extent0: Sequence[float] | None
+                 ) -> BuildConfig:
+    """The config of flood ``flood`` of a ``cfg.floods`` build: seed ``cfg.seed + flood``,
+    one flood; after the first, on the first flood's grid ``extent0`` = (x0, x1, y0, y1)
+    [m] of its cell centres, moved a quarter cell inwards (``_grid_axis`` rounds them
+    outwards to the same centres)."""
+    sub = replace(cfg, floods=1, seed=cfg.seed + flood)
+    if flood > 0:
+        assert extent0 is not None
+        x0, x1, y0, y1 = extent0
+        e = 0.25 * cfg.grid.resolution
+        sub = replace(sub, grid=replace(cfg.grid, extent=(x0 + e, x1 - e, y0 + e, y1 - e)))
+    return sub
+
+
 def _build_floods(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha256: str,
                   cfg: BuildConfig, rep: _Reporter, checkpoint_dir: str | os.PathLike | None,
                   pipeline: Sequence[Stage], warm: Warmup) -> ReachMap:
@@ -245,12 +260,7 @@ def _build_floods(robot: RobotModel, urdf_text: str, toml_text: str, robot_sha25
     rep.floods = n
     parts: list[ReachMap] = []
     for f in range(n):
-        sub = replace(cfg, floods=1, seed=cfg.seed + f)
-        if f > 0:  # on the first flood's grid (its cell centres, moved a quarter cell
-            # inwards: _grid_axis rounds them outwards to the same centres)
-            x0, x1, y0, y1 = parts[0].extra["extent"]
-            e = 0.25 * cfg.grid.resolution
-            sub = replace(sub, grid=replace(cfg.grid, extent=(x0 + e, x1 - e, y0 + e, y1 - e)))
+        sub = flood_config(cfg, f, parts[0].extra["extent"] if f > 0 else None)
         rep.flood = f
         ck = None
         if checkpoint_dir is not None:

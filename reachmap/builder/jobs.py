@@ -26,7 +26,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -298,17 +298,6 @@ class _PartTask:
         return f"reachmap-part-{self.job.key()}-{self.stem}"
 
 
-def _flood_cfg(cfg: BuildConfig, flood: int, extent0: Sequence[float] | None) -> BuildConfig:
-    """Flood f's config: seed + f, on the first flood's grid (as :func:`build_maps`)."""
-    sub = replace(cfg, floods=1, seed=cfg.seed + flood)
-    if flood > 0:
-        assert extent0 is not None
-        x0, x1, y0, y1 = extent0
-        e = 0.25 * cfg.grid.resolution
-        sub = replace(sub, grid=replace(cfg.grid, extent=(x0 + e, x1 - e, y0 + e, y1 - e)))
-    return sub
-
-
 def _worker_threads() -> int:
     """The threads of the Dask worker running this task (1 outside a worker)."""
     try:
@@ -344,7 +333,7 @@ def _compute_part_raw(task: _PartTask, extent0: Sequence[float] | None = None) -
     """:func:`_compute_part` without the error conversion."""
     import numba
 
-    from reachmap.builder._pipeline import build_part
+    from reachmap.builder._pipeline import build_part, flood_config
     from reachmap.model.registry import robot_from_texts
 
     job = task.job
@@ -353,7 +342,7 @@ def _compute_part_raw(task: _PartTask, extent0: Sequence[float] | None = None) -
         robot = robot_from_texts(job.urdf_text, job.toml_text, job.name,
                                  target_height=job.heights[task.k])
         ck = Path(tempfile.gettempdir()) / "reachmap-parts" / f"{job.key()}-{task.stem}"
-        part = build_part(robot, job.sha256, _flood_cfg(job.cfg, task.flood, extent0),
+        part = build_part(robot, job.sha256, flood_config(job.cfg, task.flood, extent0),
                           task.which, checkpoint_dir=ck)
         shutil.rmtree(ck, ignore_errors=True)
     return part
@@ -530,7 +519,7 @@ def _maybe_finish(st: _JobState, say: Callable[[str], None], out: list[JobOutcom
 
 def _write_job(st: _JobState) -> None:
     """Join a job's parts into its maps (floods merged) and write its file."""
-    from reachmap.builder._pipeline import DEFAULT_PIPELINE, assemble_parts
+    from reachmap.builder._pipeline import DEFAULT_PIPELINE, assemble_parts, flood_config
     from reachmap.builder.merge import merge_maps
     from reachmap.io.hdf5 import save_map
     from reachmap.model.registry import robot_from_texts
@@ -542,7 +531,7 @@ def _write_job(st: _JobState) -> None:
         floods = []
         for f in range(job.cfg.floods):
             parts = {w: st.parts[(k, f, w)] for w in (MANIP, OBS)}
-            cfg_f = _flood_cfg(job.cfg, f, None if f == 0 else _part_extent(
+            cfg_f = flood_config(job.cfg, f, None if f == 0 else _part_extent(
                 st.parts[(k, 0, MANIP)]))
             seconds = max(p.seconds for p in parts.values())
             floods.append(assemble_parts(robot, job.urdf_text, job.toml_text, job.sha256,
