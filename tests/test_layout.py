@@ -62,7 +62,7 @@ LAYERS = {
     "planning": {"maps", "errors", "config", "runtime", "analysis", "io", "model", "ik"},
     "sweep": {"model", "builder", "analysis", "planning", "io", "maps", "config", "errors",
               "runtime"},
-    "field": {"maps", "errors", "config", "planning", "io", "model", "runtime"},
+    "field": {"maps", "errors", "config", "planning", "io", "model", "runtime", "analysis"},
 }
 
 

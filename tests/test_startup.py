@@ -76,7 +76,7 @@ def test_every_command_is_registered_with_its_handler():
 
     subs = subcommands(get_argument_parser())
     assert set(subs) == {"build", "demo", "info", "classify", "validate", "plan", "prob",
-                         "robot", "simulate", "plot", "sweep"}
+                         "robot", "simulate", "plot", "sweep", "field"}
     for name, sp in subs.items():
         assert callable(sp.get_default("func")), name
         assert sp.format_help().startswith(f"usage: reachmap {name}")

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-NOTEBOOKS = ("regions", "problem_types", "planner", "simulation")
+NOTEBOOKS = ("regions", "problem_types", "planner", "simulation", "field")
 CELL_TIMEOUT = 1200  # [s] per cell
 DPI = 90  # [dots per inch] of the stored figures (reachmap.viz draws at 110): small files
 

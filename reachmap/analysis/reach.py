@@ -90,3 +90,22 @@ def robot_model_from_map(m: ReachMap) -> RobotModel:
 
     return robot_from_texts(m.urdf_text, m.toml_text, where=f"map of {m.robot}",
                             target_height=float(m.target_height))
+
+
+def view_checker(m: ReachMap):
+    """``check(q, centre_in_B (2,), r) -> bool``: the single-TROI view test of a map's
+    robot (NSV coverage and resolution, eq. 4, and the occlusion test the map was built
+    with; Pinocchio FK of the robot rebuilt from the map's texts at its target height) for
+    the close-up taken with map-order arm configuration q (nq,) [rad] of the disc of
+    radius r [m] centred at ``centre_in_B`` [m]. The field planner checks each member of a
+    shared view with it."""
+    from reachmap.analysis.validate import _Checker
+
+    ck = _Checker(m)
+
+    def check(q: np.ndarray, centre_b: np.ndarray, r: float) -> bool:
+        c = np.asarray(centre_b, dtype=float).reshape(2)
+        return bool(ck.check_nsv(np.asarray(q, dtype=float), (float(c[0]), float(c[1])),
+                                 float(r)).ok)
+
+    return check

@@ -21,7 +21,7 @@ from reachmap.cli._args import ReachmapParser, one_line
 from reachmap.errors import InfeasibleProblem, ReachmapError
 
 # the command modules, in the order of ``reachmap --help``
-COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot", "robot", "sweep")
+COMMAND_MODULES = ("build", "maps", "validate", "plan", "plot", "robot", "sweep", "field")
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
@@ -63,8 +63,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         configure()
         return int(a.func(a) or 0)
     except InfeasibleProblem as err:
-        print(f"reachmap: infeasible ({err.constraint} is empty): {one_line(err)}",
-              file=sys.stderr)
+        what = f"{err.constraint} is empty" if err.constraint.startswith("R_") \
+            else f"no solution within the {err.constraint}"
+        print(f"reachmap: infeasible ({what}): {one_line(err)}", file=sys.stderr)
         return 3
     except ReachmapError as err:
         print(f"reachmap: error: {one_line(err)}", file=sys.stderr)

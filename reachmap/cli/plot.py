@@ -1,4 +1,5 @@
-"""``reachmap plot regions|types|plan|simulation``: the figures of :mod:`reachmap.viz`."""
+"""``reachmap plot regions|types|plan|simulation|sweep|field``: the figures of
+:mod:`reachmap.viz`."""
 
 from __future__ import annotations
 
@@ -91,14 +92,45 @@ def _cli_regions(a: argparse.Namespace, default: str) -> Any:
     return MapRegions(_load_map(a))
 
 
+FIELD_ONLY = ("plan", "field", "title")
+"""The options of ``plot field`` only (namespace attributes)."""
+
+
+def _cmd_plot_field(a: argparse.Namespace) -> int:
+    """``reachmap plot field --plan PLAN.json [--field FIELD.csv] [--title T] [--out FILE]``:
+    the figure of a planned field (:func:`reachmap.viz.field.plot_field`)."""
+    from reachmap.viz.field import plot_field, read_plan
+    from reachmap.viz.plots import check_output_path
+
+    if not a.plan:
+        raise InputError("plot field needs --plan PLAN.json (the output of `reachmap field "
+                         "plan --json`)")
+    out = check_output_path(a.out if a.out else "field.png")
+    plan = read_plan(a.plan)  # json.load: data only; an object with "routes"
+    field = None
+    if a.field:
+        from reachmap.field._input import read_field
+
+        field = read_field(a.field)
+    p = plot_field(plan, out, field=field, title=a.title)
+    print(f"wrote {p}")
+    return 0
+
+
 def _cmd_plot(a: argparse.Namespace) -> int:
     """``reachmap plot KIND``: draw the figure, save it, print its path."""
+    if a.kind != "field":
+        given = [n for n in FIELD_ONLY if getattr(a, n, None) is not None]
+        if given:
+            raise InputError(f"--{given[0]} is only for `reachmap plot field`")
     if a.kind == "sweep":
         from reachmap.cli.sweep import cmd_plot_sweep
 
         return cmd_plot_sweep(a)
     if a.dir is not None:
         raise InputError(f"DIR {a.dir!r} is only for `reachmap plot sweep DIR`")
+    if a.kind == "field":
+        return _cmd_plot_field(a)
     from reachmap.viz.plots import (
         check_output_path,
         plot_plan,
@@ -162,14 +194,15 @@ def _cmd_plot(a: argparse.Namespace) -> int:
 
 
 def add_subparsers(sub: Any) -> None:
-    """Register ``reachmap plot regions|types|plan|simulation`` on the CLI's subparsers.
+    """Register ``reachmap plot regions|types|plan|simulation|sweep|field`` on the CLI's
+    subparsers.
 
     The region, cost and MPOI options are those of ``reachmap plan`` / ``simulate``.
     """
 
     sub.add_parser(
         "plot", help="draw a figure: regions (Fig. 4), types (Fig. 5), plan, simulation "
-                     "(Table II)",
+                     "(Table II), sweep, field (a planned field)",
         description="Draw a figure from the real maps and planners and save it as PNG, PDF "
                     "or SVG. Poses are x,y,yaw in the world [m, m, rad]; a TROI is x,y,r [m].",
         options=_plot_options)
@@ -177,7 +210,8 @@ def add_subparsers(sub: Any) -> None:
 
 def _plot_options(p: ReachmapParser) -> None:
     allow_negative_values(p)  # values such as "-1.5,-0.5,0" are poses, not options
-    p.add_argument("kind", choices=("regions", "types", "plan", "simulation", "sweep"))
+    p.add_argument("kind", choices=("regions", "types", "plan", "simulation", "sweep",
+                                    "field"))
     p.add_argument("dir", nargs="?", metavar="DIR",
                    help="sweep: the sweep's folder (reachmap sweep SWEEP.toml --out DIR)")
     p.add_argument("--out", metavar="FILE", help="output .png, .pdf or .svg (default KIND.png)")
@@ -210,6 +244,14 @@ def _plot_options(p: ReachmapParser) -> None:
     g = p.add_argument_group("sweep figure")
     g.add_argument("--x", metavar="PARAM", help="sweep: the swept parameter along x")
     g.add_argument("--y", metavar="PARAM", help="sweep: the swept parameter along y")
+    g = p.add_argument_group("field figure")
+    g.add_argument("--plan", metavar="PLAN.json",
+                   help="field: the plan (the output of `reachmap field plan --json`)")
+    g.add_argument("--field", metavar="FIELD.csv",
+                   help="field: the field planned (CSV or JSON); its TROIs are drawn "
+                        "instead of the plan's")
+    g.add_argument("--title", help="field: the figure's title (default: counts, expected "
+                                   "energy, baseline)")
     g = p.add_argument_group("plan figure")
     g.add_argument("--start", metavar="x,y,yaw",
                    help=f"start body pose (default {PLAN_DEFAULTS['start']})")

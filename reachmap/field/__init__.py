@@ -5,9 +5,18 @@
 * :mod:`reachmap.field._route`: the generic routing core: :class:`RouteProblem`,
   :class:`Routes`, :func:`route_cost`, :func:`brute_force`, :func:`exact`,
   :func:`ortools`, :func:`nearest_neighbour`, :func:`solve`.
+* :mod:`reachmap.field._planner`: :class:`FieldPlanner` (groups, shared views and
+  stances, visiting order, several robots, online re-planning), :class:`FieldPlan`,
+  :class:`FieldRun`, :func:`enclosing_disc`.
+* :mod:`reachmap.field._synthetic`: :func:`uniform_field`, :func:`thomas_field`.
+* :mod:`reachmap.field._study`: :func:`run_field_study` (the field study of docs/field.md).
 
-Importing this package imports numpy only (OR-Tools is imported inside :func:`ortools`).
+Importing this package imports numpy only: the planner's names (which import the CAPM
+planners, numba and scipy) load on first use, and OR-Tools is imported inside
+:func:`ortools`.
 """
+
+from typing import Any
 
 from reachmap.field._input import (
     MAX_FILE_BYTES,
@@ -39,6 +48,7 @@ from reachmap.field._route import (
     route_cost,
     solve,
 )
+from reachmap.field._synthetic import MAX_PARENTS, MAX_REDRAWS, thomas_field, uniform_field
 
 __all__ = [
     "BRUTE_FORCE_MAX_NODES",
@@ -52,6 +62,19 @@ __all__ = [
     "MAX_TROIS",
     "ORTOOLS_SCALE",
     "Field",
+    "FieldConfig",
+    "FieldPlan",
+    "FieldPlanner",
+    "FieldRun",
+    "FieldStudyConfig",
+    "FieldStudyResult",
+    "Group",
+    "MAX_PARENTS",
+    "MAX_REDRAWS",
+    "Visit",
+    "enclosing_disc",
+    "thomas_field",
+    "uniform_field",
     "RouteProblem",
     "Routes",
     "Troi",
@@ -66,5 +89,25 @@ __all__ = [
     "parse_pose",
     "read_field",
     "route_cost",
+    "run_field_study",
     "solve",
 ]
+
+_LAZY = {name: "reachmap.field._planner" for name in
+         ("FieldConfig", "FieldPlan", "FieldPlanner", "FieldRun", "Group", "Visit",
+          "enclosing_disc")}
+_LAZY.update({name: "reachmap.field._study" for name in
+              ("FieldStudyConfig", "FieldStudyResult", "run_field_study")})
+
+
+def __getattr__(name: str) -> Any:
+    """The planner's and the study's names, imported on first use (PEP 562)."""
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'reachmap.field' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+

@@ -489,6 +489,35 @@ class _Planner:
                 return Execution(True, x1.copy(), self.regions.rm_witness(x1, m), cu,
                                  plan.c0 + cu, ok, 0)
         rejected = 0 if verify is None or not bool(in_rm(self.regions, x1, m)[0]) else 1
+        pose, v, ok, rejected = self.reposition(x1, xm, m, verify, rejected)
+        return Execution(False, pose, self.regions.rm_witness(pose, m), v, plan.c0 + v, ok,
+                         rejected)
+
+    def reposition(self, x1: np.ndarray, xm: np.ndarray, mpoi: np.ndarray,
+                   verify: Verifier | None = None,
+                   rejected: int = 0) -> tuple[np.ndarray, float, bool | None, int]:
+        """The lower branch of :meth:`replan`: the body pose x3 in R_m(mpoi) (eroded by
+        ``replan_margin_cells`` on maps) minimising c_l = c(x1, x3) (a move) + c(x3, xm);
+        with a verifier the candidates are tried in increasing c_l until one is accepted.
+
+        Args:
+            x1: Where the body is (x, y, yaw) [m, m, rad], shape (3,).
+            xm: Where it goes next, shape (3,).
+            mpoi: The MPOI (x, y) in the world [m].
+            verify: Optional ``verify(body_pose, mpoi) -> bool``.
+            rejected: Candidates already rejected (added to the count returned).
+
+        Returns:
+            (x3 (3,), c_l [energy units], the verifier's verdict (None without one),
+            candidates rejected).
+
+        Raises:
+            InfeasibleProblem: R_m(mpoi) has no candidate body pose.
+        """
+        m = _check_point(mpoi)
+        x1 = check_poses(x1, "body pose")[0]
+        xm = check_poses(xm, "next pose")[0]
+        power, beta, gamma = self._cp
         y1, y3, add = self._yaw_sets(float(x1[2]), float(xm[2]))
         reg = self.regions
         if hasattr(reg, "eroded_rm"):  # flaming poses away from the optimistic map edge
@@ -498,13 +527,9 @@ class _Planner:
         if not np.isfinite(vals[0]):
             raise InfeasibleProblem("R_m", "R_m(MPOI) has no candidate body pose")
         if verify is None:
-            v = float(vals[0])
-            return Execution(False, poses[0].copy(), self.regions.rm_witness(poses[0], m), v,
-                             plan.c0 + v, None, 0)
+            return poses[0].copy(), float(vals[0]), None, 0
         if bool(verify(poses[0], m)):
-            v = float(vals[0])
-            return Execution(False, poses[0].copy(), self.regions.rm_witness(poses[0], m), v,
-                             plan.c0 + v, True, rejected)
+            return poses[0].copy(), float(vals[0]), True, rejected
         # the best candidate was rejected: try the others in increasing c_l
         rejected += 1
         poses, vals, firsts = ks.two_leg_all(x1, xm, float(m[0]), float(m[1]), True, False,
@@ -513,23 +538,18 @@ class _Planner:
         order = self._tie_order(vals, firsts)[1: self.search.max_verify]
         for k in order:
             if bool(verify(poses[k], m)):
-                v = float(vals[k])
-                return Execution(False, poses[k].copy(), self.regions.rm_witness(poses[k], m),
-                                 v, plan.c0 + v, True, rejected)
+                return poses[k].copy(), float(vals[k]), True, rejected
             rejected += 1
         # and then every cell of R_m(MPOI) on the yaw grid
         allp = candidates_rm(reg, m, y3)
         cl = self.cost.cost(x1, allp, forced_move=True) + self.cost.cost(allp, xm)
         for k in np.argsort(cl, kind="stable")[: self.search.max_verify]:
             if bool(verify(allp[k], m)):
-                v = float(cl[k])
-                return Execution(False, allp[k].copy(), self.regions.rm_witness(allp[k], m), v,
-                                 plan.c0 + v, True, rejected)
+                return allp[k].copy(), float(cl[k]), True, rejected
             rejected += 1
         v = float(vals[0]) if len(vals) else math.inf
         k0 = poses[0] if len(poses) else x1
-        return Execution(False, k0.copy(), self.regions.rm_witness(k0, m), v, plan.c0 + v,
-                         False, rejected)
+        return k0.copy(), v, False, rejected
 
     def _tie_order(self, vals: np.ndarray, firsts: np.ndarray) -> np.ndarray:
         """Candidates by value; within tie_tol of the best, the cheaper first move first."""

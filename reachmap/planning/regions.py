@@ -268,6 +268,13 @@ class MapRegions:
     def p_at(self, points_b: np.ndarray, r: float, model: MPOIModel) -> np.ndarray:
         return self.probability_grid(r, model).at(points_b)
 
+    def reserve_probability_grids(self, n: int) -> None:
+        """Keep at least ``n`` probability grids in memory (one per TROI radius and MPOI
+        model; each holds the R_m grid's shape in float64, 1.7 MB for the default 1 cm
+        map). A field planner asks for one per TROI, so that its rounds do not recompute
+        them."""
+        self._cache_size = max(self._cache_size, int(n))
+
     # -- witnesses
     def ro_witness(self, pose: np.ndarray, troi: np.ndarray) -> np.ndarray | None:
         o = self.map.observation
