@@ -11,6 +11,8 @@ anew each time, so its probability grids are computed every time, as in a fresh
 median of the one-at-a-time CAPM plan of the same fields (nearest-neighbour order, the
 paper's planner: the baseline run in the same process) and their ratio, and the median
 expected energy of both. Targets: 50 weeds <= 2 s, 200 weeds <= 20 s.
+``--replan`` compares the realised energy of re-planning each stance online with executing
+the planned stances (4 fields of 50 weeds, 6 MPOI draws each, the same for both).
 ``--study`` also times the whole field study (``reachmap field study`` defaults: 20, 50,
 200 weeds x 2 layouts x 3 fields x 3 runs, IK verifier): target <= 5 min.
 """
@@ -38,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--sizes", default="50,200")
     ap.add_argument("--study", action="store_true")
+    ap.add_argument("--replan", action="store_true")
     a = ap.parse_args(argv)
     m = load_map(a.map)
     depot = np.array([-1.0, -1.0, 0.0])
@@ -66,6 +69,24 @@ def main(argv: list[str] | None = None) -> int:
             mj, mb = statistics.median(tj), statistics.median(tb)
             print(f"{n:>5} {lay:<8} {mj:>8.2f} {mb:>15.2f} {mj / mb:>6.2f} "
                   f"{statistics.median(ej):>8.2f} {statistics.median(eb):>15.2f}", flush=True)
+    if a.replan:
+        print("online re-planning of the stances against the planned stances:")
+        for lay, make in (("patches", thomas_field), ("uniform", uniform_field)):
+            for seed in range(2):
+                fld = make(50, np.random.default_rng([7, seed]))
+                fp = FieldPlanner(MapRegions(m))
+                plan = fp.plan(fld, depot, depot, baseline=False)
+                rng = np.random.default_rng(1)
+                d = []
+                for _ in range(6):
+                    mp = np.array([fp.mpoi.sample(rng, np.array([t.x, t.y]), t.r, 1)[0]
+                                   for t in fld.trois])
+                    on = fp.simulate(plan, mp, replan=True).total_energy
+                    off = fp.simulate(plan, mp, replan=False).total_energy
+                    d.append(100.0 * (on - off) / off)
+                print(f"  50 weeds, {lay}, field {seed}: {statistics.mean(d):+.2f} % "
+                      f"(standard error {statistics.stdev(d) / len(d) ** 0.5:.2f} %)",
+                      flush=True)
     if a.study:
         from reachmap.field._study import FieldStudyConfig, run_field_study
         from reachmap.planning.study import default_verifier

@@ -62,7 +62,7 @@ def test_field_plan_json_contract_and_figure(files, capsys):
 def test_field_plan_text_and_robots(files, capsys):
     rc, out, err = _run(capsys, ["field", "plan", *_base(files)])
     assert rc == 0, err
-    assert "stance groups" in out and "saves" in out
+    assert "stance groups" in out and "% less" in out
     rc, out, err = _run(capsys, ["field", "plan", *_base(files), "--robots", "2",
                                  "--start", "5,4,3.14", "--end", "5,4,3.14", "--json",
                                  "--route-solutions", "50"])
@@ -143,3 +143,17 @@ def test_field_help(capsys):
 def test_field_without_a_command(capsys):
     rc, _, err = _run(capsys, ["field"])
     assert rc == 2 and "plan, simulate or study" in err
+
+
+def test_field_plan_out_is_checked_first_and_written_with_the_umask(files, capsys, tmp_path):
+    rc, _, err = _run(capsys, ["field", "plan", *_base(files), "--out", str(tmp_path)])
+    assert rc == 2 and "folder" in err
+    target = tmp_path / "new" / "deeper" / "plan.json"
+    old = __import__("os").umask(0o022)
+    try:
+        rc, _, err = _run(capsys, ["field", "plan", *_base(files), "--out", str(target)])
+    finally:
+        __import__("os").umask(old)
+    assert rc == 0, err
+    assert (target.stat().st_mode & 0o777) == 0o644
+    assert json.loads(target.read_text())["routes"]

@@ -293,3 +293,14 @@ def test_parse_pose_agrees_with_the_cli():
         with pytest.raises(InputError) as b:
             cli_pose(text, "--start")
         assert str(a.value) == str(b.value)
+
+
+def test_default_height_for_trois_without_one(tmp_path):
+    p = tmp_path / "f.csv"
+    p.write_text("id,x,y,r\na,1,2,0.2\n")
+    assert read_field(p, default_height=0.3).trois[0].h == 0.3
+    q = tmp_path / "g.csv"
+    q.write_text("id,x,y,r,h\na,1,2,0.2,0.1\n")
+    assert read_field(q, default_height=0.3).trois[0].h == 0.1
+    with pytest.raises(InputError, match="height"):
+        read_field(p, default_height=float("nan"))

@@ -135,7 +135,7 @@ def _route_energy_by_hand(plan, cost: CostModel) -> list[float]:
         for g in order:
             v = plan.visits[g]
             e += sum(w * float(cost.cost(x, v.k1)) for x, w in ends)
-            e += (1 - v.p) * float(cost.cost(v.k1, v.x3, forced_move=True))
+            e += (1 - v.p) * (float(cost.cost(v.k1, v.x3, forced_move=True)) + (1 - v.p3))
             ends = [(v.k1, v.p), (v.x3, 1 - v.p)]
         e += sum(w * float(cost.cost(x, plan.ends[r])) for x, w in ends)
         out.append(e)
@@ -293,3 +293,73 @@ def test_json_contract(plan9):
     for a, b in zip(acts[::2], acts[1::2], strict=True):
         assert a["p"] + b["p"] == pytest.approx(1.0)
     assert d["baseline"]["name"] == "one_at_a_time_nearest_neighbour"
+
+
+# ------------------------------------------------------------------ review regressions
+def test_simulating_an_earlier_field_uses_its_own_stances(regions):
+    """plan(A), plan(B), simulate(A): A's visits are re-planned on A's stance candidates."""
+    a = Field.from_arrays([[-3, 0], [0, 0], [0.3, 0.1]], [0.2, 0.25, 0.2])
+    b = Field.from_arrays([[-3, 0], [5, 5], [5.3, 5.1]], [0.2, 0.25, 0.2])
+    fp = FieldPlanner(regions)
+    pa = fp.plan(a, (-4, 0, 0), (1, 0, 0), baseline=False)
+    fp.plan(b, (-4, 0, 0), (1, 0, 0), baseline=False)
+    run = fp.simulate(pa, np.random.default_rng(0))
+    assert run.success
+    for x in run.path[0][1:-1]:
+        assert np.hypot(*(x[:2] - [5, 5])) > 1.0  # never at B's patch
+
+
+def test_every_visit_is_planned_towards_its_successors_stance(regions):
+    fld = _cluster_field(9, seed=4)
+    plan = FieldPlanner(regions, config=FieldConfig(route_method="exact")).plan(
+        fld, (-1.0, 0.0, 0.0), (5.0, 0.0, 0.0), baseline=False)
+    assert plan.info["rounds"] >= 2
+    # the kept plan is the best of the evaluated ones
+    assert plan.expected_energy <= min(plan.info["round_energies"]) + 1e-12
+
+
+def test_a_spread_group_is_not_planned_optimistically(regions):
+    """Four TROIs in two pairs 1 m apart (found by review: one stance for all four, whose
+    lower branch was counted as one move, was planned at 7.16 and realised at 8.04). With
+    the extra move counted when x3 does not reach every MPOI (1 - p3), the expected energy
+    is not below what the runs realise, and the merge saves expected body moves."""
+    fld = Field.from_arrays([[0, 0], [0, 0.02], [1, 0], [1, 0.02]], [0.2, 0.25, 0.3, 0.3])
+    fp = FieldPlanner(regions, config=FieldConfig(route_method="exact"))
+    plan = fp.plan(fld, (-1, 0, 0), (1, 0, 0), baseline=False)
+    for g in plan.groups:
+        if len(g.members) > 1:
+            parts = [(i,) for i in g.members]
+            assert fp._moves(g.members) <= sum(fp._moves(q) for q in parts) + 1e-12
+    e = np.array([fp.simulate(plan, np.random.default_rng(s), replan=False).total_energy
+                  for s in range(40)])
+    assert e.mean() <= plan.expected_energy + 3 * e.std() / math.sqrt(len(e))
+    assert all(0.0 <= v.p3 <= 1.0 for v in plan.visits)
+
+
+def test_makespan_needs_the_optimised_order(regions):
+    fp = FieldPlanner(regions, config=FieldConfig(optimise_order=False))
+    with pytest.raises(ConfigError, match="makespan"):
+        fp.plan(_cluster_field(), (0, 0, 0), (1, 0, 0), robots=2, makespan=50.0)
+    with pytest.raises(InputError, match="makespan"):
+        FieldPlanner(regions).plan(_cluster_field(), (0, 0, 0), (1, 0, 0), makespan=-1.0)
+
+
+def test_stance_search_bound_keeps_the_exhaustive_optimum(regions, plan9):
+    """The branch-and-bound of _expected returns the exhaustive search's best candidate
+    and, for every candidate it evaluates, the same energy."""
+    fp, plan = plan9
+    rng = np.random.default_rng(5)
+    for g, v in zip(plan.groups, plan.visits, strict=True):
+        if len(g.members) < 2:
+            continue
+        k1c, x3c = fp._stances(g.members)
+        p = fp._group_p(g.members, k1c)
+        p3 = fp._group_p(g.members, x3c)
+        prev = [(np.array([rng.uniform(-2, 5), rng.uniform(-2, 5), 0.0]), 0.7), (v.x3, 0.3)]
+        nxt = np.array([rng.uniform(-2, 5), rng.uniform(-2, 5), 1.0])
+        e_bb, a_bb = fp._expected(prev, k1c, p, x3c, nxt, p3)
+        e_all, a_all = fp._expected(prev, k1c, p, x3c, nxt, p3, exhaustive=True)
+        assert np.argmin(e_bb) == np.argmin(e_all)
+        done = np.isfinite(e_bb)
+        np.testing.assert_array_equal(e_bb[done], e_all[done])
+        assert np.all(e_all[~done] > e_all.min() + fp.config.shared_view_tol)

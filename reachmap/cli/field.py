@@ -27,7 +27,8 @@ def _field_common(p: ReachmapParser) -> None:
     _add_region_options(p)
     p.add_argument("--trois", required=True, metavar="FIELD",
                    help="the field: CSV (x,y,r[,id][,h] with a header) or JSON "
-                        "({\"trois\": [...]}), world frame [m] (docs/field.md)")
+                        "({\"trois\": [...]}), world frame [m] (docs/field.md); TROIs "
+                        "without h are at --height")
     p.add_argument("--start", required=True, action="append", metavar="x,y,yaw",
                    help="start body pose [m, m, rad]; once (a depot shared by every robot) "
                         "or once per robot")
@@ -72,6 +73,10 @@ def _simulate_options(p: ReachmapParser) -> None:
     p.add_argument("--verifier", choices=("ik", "grid"), default="ik",
                    help="success test where the tool acts: the arm's IK (default; the "
                         "map's robot) or R_m grid membership")
+    p.add_argument("--no-replan", action="store_true",
+                   help="go to the planned stances (default: re-plan each from the actual "
+                        "pose); the repositioning after each view is decided online either "
+                        "way")
     p.set_defaults(func=cmd_field_simulate)
 
 
@@ -140,7 +145,7 @@ def _setup(a: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
     from reachmap.field import check_radii, parse_pose, read_field
     from reachmap.field._planner import FieldConfig, FieldPlanner
 
-    fld = read_field(a.trois)
+    fld = read_field(a.trois, default_height=a.height)
     for what, poses in (("--start", a.start), ("--end", a.end)):
         if len(poses) not in (1, a.robots):
             raise InputError(f"{what}: give it once (shared by every robot) or {a.robots} "
@@ -160,8 +165,7 @@ def _setup(a: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
         raise InputError(f"--trois: the field has TROIs at {len(heights)} target heights "
                          f"({', '.join(f'{h:g}' for h in heights)} m); plan one height at a "
                          f"time (one file per height)")
-    h = heights[0] if a.height == 0.0 else a.height
-    regions = _regions(a, height=h)
+    regions = _regions(a, height=heights[0])
     if hasattr(regions, "map"):
         o = regions.map.observation
         check_radii(fld, float(o.r[0]), float(o.r[-1]))
@@ -177,20 +181,49 @@ def _setup(a: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
     return planner, fld, starts, ends
 
 
-def _write_json(path: str, obj: Any) -> None:
-    """Write JSON atomically (a temporary file renamed over the target)."""
+def _check_out(path: str, what: str = "--out") -> Path:
+    """Fail before the planning when ``path`` cannot be written (a folder, a parent that
+    cannot be made or written to); returns it."""
     p = Path(path)
+    if not str(path).strip():
+        raise InputError(f"{what}: empty path")
     if p.is_dir():
-        raise InputError(f"--out {p} is a folder, not a file")
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or ".")
+        raise InputError(f"{what} {p} is a folder, not a file")
+    d = p.parent if str(p.parent) else Path(".")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".reachmap-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise InputError(f"{what}: cannot write into {d}: {err.strerror or err}") from None
+    return p
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Write a file atomically (a temporary file renamed over the target), with the mode
+    the umask gives a new file."""
+    from reachmap.io.hdf5 import _umask  # the process umask, read without changing it
+
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-        os.replace(tmp, p)
+            os.fchmod(f.fileno(), 0o666 & ~_umask())
+            f.write(text)
+        os.replace(tmp, path)
+    except OSError as err:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise InputError(f"cannot write {path}: {err.strerror or err}") from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _write_json(path: str, obj: Any) -> None:
+    """Write JSON atomically (:func:`_write_text`)."""
+    _write_text(_check_out(path), json.dumps(obj, indent=2))
 
 
 def _plan_text(d: dict[str, Any]) -> str:
@@ -212,14 +245,18 @@ def _plan_text(d: dict[str, Any]) -> str:
     b = d.get("baseline")
     if b:
         save = 1.0 - d["expected_energy"] / b["expected_energy"]
-        lines.append(f"one TROI at a time in nearest-neighbour order (the paper's CAPM): "
-                     f"{b['expected_energy']:.3f}; joint planning saves {100 * save:.1f} %")
+        who = "" if d["robots"] == 1 else (f", the {d['robots']} robots taking turns in that "
+                                           f"order")
+        lines.append(f"one TROI at a time in nearest-neighbour order (the paper's CAPM{who}): "
+                     f"{b['expected_energy']:.3f}; joint planning: {100 * save:.1f} % less")
     lines.append(f"energy unit: {d['energy_unit']}")
     return "\n".join(lines)
 
 
 def cmd_field_plan(a: argparse.Namespace) -> int:
     """``reachmap field plan``: the plan as text or the JSON contract (docs/field.md)."""
+    if a.out:
+        _check_out(a.out)
     planner, fld, starts, ends = _setup(a)
     plan = planner.plan(fld, starts, ends, robots=a.robots, makespan=a.makespan,
                         baseline=not a.no_baseline)
@@ -253,7 +290,7 @@ def cmd_field_simulate(a: argparse.Namespace) -> int:
     for _ in range(a.runs):
         m = np.array([planner.mpoi.sample(rng, np.array([t.x, t.y]), t.r, 1)[0]
                       for t in fld.trois])
-        for name, pl, rp in (("joint", plan, True), ("baseline", base, False)):
+        for name, pl, rp in (("joint", plan, not a.no_replan), ("baseline", base, False)):
             if pl is None:
                 continue
             run = planner.simulate(pl, m, verify=verify, replan=rp)
@@ -272,6 +309,7 @@ def cmd_field_simulate(a: argparse.Namespace) -> int:
                                for r in range(len(run.path))]}
     n = len(fld)
     out: dict[str, Any] = {"runs": a.runs, "seed": a.seed, "verifier": label, "trois": n,
+                           "replan": not a.no_replan,
                            "robots": a.robots, "expected_energy": plan.expected_energy,
                            "cost_model": plan.cost_model.to_dict(),
                            "mpoi_model": plan.mpoi_model.to_dict()}
@@ -337,6 +375,11 @@ def cmd_field_study(a: argparse.Namespace) -> int:
                                plot=(plot[0], plot[1]), route_solutions=a.route_solutions)
     except ConfigError as err:
         raise InputError(str(err)) from None
+    out_dir = Path(a.out) if a.out else Path(".")
+    if a.out:
+        if out_dir.exists() and not out_dir.is_dir():
+            raise InputError(f"--out {out_dir} is a file, not a folder")
+        _check_out(str(out_dir / "study.json"))
     regions = _regions(a)
     from reachmap.planning.study import auto_workers
 
@@ -351,12 +394,8 @@ def cmd_field_study(a: argparse.Namespace) -> int:
     label = res.verifier
     out = res.to_json()
     if a.out:
-        d = Path(a.out)
-        if d.exists() and not d.is_dir():
-            raise InputError(f"--out {d} is a file, not a folder")
-        d.mkdir(parents=True, exist_ok=True)
-        _write_json(str(d / "study.json"), out)
-        (d / "table.txt").write_text(res.table() + "\n")
+        _write_json(str(out_dir / "study.json"), out)
+        _write_text(out_dir / "table.txt", res.table() + "\n")
     if a.json:
         print(json.dumps(out, indent=2))
     else:

@@ -209,7 +209,7 @@ def _rows(reader: Any, path: str) -> Iterable[list[str]]:
         yield row
 
 
-def _read_csv(path: str, text: str) -> Field:
+def _read_csv(path: str, text: str, default_h: float = 0.0) -> Field:
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     header: list[str] | None = None
     cols: dict[str, int] = {}
@@ -257,7 +257,7 @@ def _read_csv(path: str, text: str) -> Field:
             raise InputError(f"{where}: duplicate TROI id {tid!r} (also on line "
                              f"{first_line[tid]})")
         first_line[tid] = line
-        trois.append(Troi(tid, v["x"], v["y"], v["r"], v.get("h", 0.0)))
+        trois.append(Troi(tid, v["x"], v["y"], v["r"], v.get("h", default_h)))
     if header is None:
         raise InputError(f"{_where(path)}: empty file (expected a header row x,y,r and one "
                          f"row per TROI)")
@@ -279,7 +279,7 @@ class _DuplicateKey(Exception):
     pass
 
 
-def _read_json(path: str, text: str) -> Field:
+def _read_json(path: str, text: str, default_h: float = 0.0) -> Field:
     if not text.strip():
         raise InputError(f"{_where(path)}: empty file (expected {{\"trois\": [...]}})")
     try:
@@ -351,11 +351,11 @@ def _read_json(path: str, text: str) -> Field:
         if tid in first:
             raise InputError(f"{where}: duplicate TROI id {tid!r} (also trois[{first[tid]}])")
         first[tid] = k
-        trois.append(Troi(tid, v["x"], v["y"], v["r"], v.get("h", 0.0)))
+        trois.append(Troi(tid, v["x"], v["y"], v["r"], v.get("h", default_h)))
     return Field(tuple(trois))
 
 
-def read_field(path: str | os.PathLike[str]) -> Field:
+def read_field(path: str | os.PathLike[str], default_height: float = 0.0) -> Field:
     """Read a field of TROIs from a CSV or JSON file.
 
     * **CSV**: a header row naming the columns, in any order: ``x,y,r`` required [m],
@@ -371,6 +371,8 @@ def read_field(path: str | os.PathLike[str]) -> Field:
 
     Args:
         path: The file.
+        default_height: The target height [m] of TROIs that give none (the CLI's
+            ``--height``).
 
     Returns:
         The :class:`Field`, in file order.
@@ -382,6 +384,9 @@ def read_field(path: str | os.PathLike[str]) -> Field:
             line (CSV) or index (JSON) and the problem.
     """
     p = os.fspath(path)
+    dh = default_height
+    if isinstance(dh, bool) or not isinstance(dh, (int, float)) or not math.isfinite(dh):
+        raise InputError(f"default target height must be a finite number [m], got {dh!r}")
     try:
         size = os.path.getsize(p)
         if size > MAX_FILE_BYTES:
@@ -394,8 +399,8 @@ def read_field(path: str | os.PathLike[str]) -> Field:
     text = _decode(p, data)
     suffix = Path(p).suffix.lower()
     if suffix == ".json" or (suffix != ".csv" and text.lstrip()[:1] in ("{", "[")):
-        return _read_json(p, text)
-    return _read_csv(p, text)
+        return _read_json(p, text, float(dh))
+    return _read_csv(p, text, float(dh))
 
 
 def check_radii(field: Field, r_min: float, r_max: float, tol: float = 1e-9) -> None:

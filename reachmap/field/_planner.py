@@ -13,8 +13,11 @@ TROI centres, the eq. (14) proxy). Body motion is the only energy (eqs. 9-10).
 Expected energy of a route (start, visits g_1..g_n, end), with the ends of visit g being
 k1_g (probability p_g) or x3_g (1 - p_g)::
 
-    E = c(start, k1_1) + sum_g (1 - p_g) c_f(k1_g, x3_g)
+    E = c(start, k1_1) + sum_g (1 - p_g) [c_f(k1_g, x3_g) + (1 - p3_g)]
         + sum_(g -> h) [p_g c(k1_g, k1_h) + (1 - p_g) c(x3_g, k1_h)] + (last visit -> end)
+
+(p3_g: the probability that x3_g reaches every member's MPOI; with 1 - p3_g one more
+body move is counted; p3 = 1 for one TROI, whose run-time x3 is chosen for its MPOI.)
 
 This is :class:`~reachmap.field.RouteProblem`'s cost of the order, so the order is an
 asymmetric TSP (a VRP for several robots). A visit's best k1 depends on its neighbours, so
@@ -71,7 +74,8 @@ class FieldConfig:
             its own visit).
         shared_views: Try one close-up for a group whose smallest enclosing disc is within
             the map's radii (it needs a view check; False: one close-up per member). It
-            changes the number of images, not the energy.
+            changes the number of images; the energy only through the stance it may prefer
+            (``shared_view_tol``).
         optimise_order: Order the visits by the routing solver (False: nearest neighbour).
         max_group: Most TROIs in one group [-].
         yaw_step_deg: Yaw grid of the group stance search [deg].
@@ -82,10 +86,13 @@ class FieldConfig:
             keep during a field plan, at most [-] (1.7 MB each for the default map).
         refine_radius: Refinement around the best group k1 [m] (yaw +-yaw_step, 2 deg).
         rounds: Most order / re-plan alternations [-].
+        round_tol: After the second round, stop when a round improved the best plan by
+            less than this fraction [-].
         route_method: ``"auto"`` (exact when it fits, else OR-Tools), ``"exact"``,
             ``"ortools"`` or ``"nearest_neighbour"``.
-        route_time_limit_s: OR-Tools' time limit per solve [s]; None: 0.1 + n/250 s,
-            at most 1 s, for n visits.
+        route_time_limit_s: OR-Tools' time limit per solve [s]; None: 0.1 + n/250 s for
+            the first order (between group centres), 0.05 + n/500 s for each round's
+            re-order, at most 1 s, for n visits.
         route_solutions: Stop OR-Tools after this many solutions instead of at the time
             limit (deterministic: the same plan on every run and machine); None: time.
         tie_tol: Values closer than this are ties [energy units].
@@ -105,6 +112,7 @@ class FieldConfig:
     max_probability_grids: int = 512
     refine_radius: float = 0.06
     rounds: int = 3
+    round_tol: float = 5e-3
     route_method: str = "auto"
     route_time_limit_s: float | None = None
     route_solutions: int | None = None
@@ -117,7 +125,7 @@ class FieldConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"field: {k} must be an integer >= 1, got {v!r}")
-        for k in ("yaw_step_deg", "refine_radius", "tie_tol", "shared_view_tol"):
+        for k in ("yaw_step_deg", "refine_radius", "tie_tol", "shared_view_tol", "round_tol"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v < 0:
@@ -159,6 +167,9 @@ class Visit:
         views: Members per close-up image (one tuple for a shared view).
         view_q: Arm configuration of each image (R_o witnesses) [rad], or None.
         energy: Expected energy of the visit between its planned neighbours [energy].
+        p3: Probability that every member's MPOI is reachable from x3 [-] (1 for one
+            TROI: its run-time x3 is chosen for its observed MPOI; for a group, with
+            probability 1 - p3 one more body move is counted after x3).
     """
 
     group: Group
@@ -168,6 +179,7 @@ class Visit:
     views: tuple[tuple[int, ...], ...]
     view_q: tuple[np.ndarray | None, ...]
     energy: float
+    p3: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -397,7 +409,9 @@ class FieldPlanner:
         self.capm = CapmPlanner(regions, self.cost, self.mpoi, self.search)
         self._view_check = view_check
         self._view_check_tried = view_check is not None
+        self._view_check_error = ""
         self._stance_cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._moves_cache: dict[tuple[int, ...], float] = {}
         self._field: Field | None = None
         self._sub_cache: dict[tuple, np.ndarray] = {}
         self._tree_cache: dict[tuple, tuple[np.ndarray, Any]] = {}
@@ -416,6 +430,25 @@ class FieldPlanner:
                 raise InputError(f"TROI {t.id!r} is at target height {t.h:g} m; these "
                                  f"regions are for {h0:g} m (plan each height's TROIs on "
                                  f"its own map layer)")
+
+    def _use(self, fld: Field) -> None:
+        """Make ``fld`` the field of the caches (cleared when it is another field)."""
+        self._check_field(fld)
+        if self._field is not fld:
+            self._stance_cache = {}
+            self._moves_cache = {}
+            self._field = fld
+        self._reserve(len(fld))
+
+    def _view_status(self) -> str:
+        """How shared views were decided (for ``FieldPlan.info``)."""
+        if not self.config.shared_views:
+            return "off"
+        if self._view_check is not None:
+            return "checked per member"
+        if self._view_check_error:
+            return f"off: no view check ({self._view_check_error})"
+        return "off: no view check for these regions"
 
     def _reserve(self, n: int) -> None:
         if hasattr(self.regions, "reserve_probability_grids"):
@@ -498,10 +531,24 @@ class FieldPlanner:
         self._stance_cache[members] = out
         return out
 
+    def _moves(self, members: tuple[int, ...]) -> float:
+        """Expected body moves of a visit of ``members`` at its best stances [-]:
+        ``1 + (1 - p) (1 + (1 - p3))`` with p, p3 the largest p_G over the k1 and x3
+        candidates (p3 = 1 for one TROI)."""
+        hit = self._moves_cache.get(members)
+        if hit is None:
+            k1, x3 = self._stances(members)
+            p = float(self._group_p(members, k1).max()) if len(k1) else 0.0
+            p3 = 1.0 if len(members) == 1 else (
+                float(self._group_p(members, x3).max()) if len(x3) else 0.0)
+            hit = self._moves_cache[members] = 1.0 + (1.0 - p) * (1.0 + (1.0 - p3))
+        return hit
+
     def make_groups(self) -> list[Group]:
         """Greedy grouping (single linkage by centre distance): a pair of groups merges when
         the merged group has at most ``max_group`` members, a k1 candidate in every
-        member's R_o and an x3 candidate in every member centre's R_m."""
+        member's R_o and an x3 candidate in every member centre's R_m, and when its visit
+        takes no more expected body moves than the two visits (:meth:`_moves`)."""
         assert self._field is not None
         fld = self._field
         n = len(fld)
@@ -527,7 +574,8 @@ class FieldPlanner:
                 continue
             merged = tuple(sorted(groups[a] + groups[b]))
             k1, x3 = self._stances(merged)
-            if len(k1) == 0 or len(x3) == 0:
+            if len(k1) == 0 or len(x3) == 0 \
+                    or self._moves(merged) > self._moves(groups[a]) + self._moves(groups[b]):
                 continue
             # keep the lower id as the group's key
             keep, drop = min(a, b), max(a, b)
@@ -576,8 +624,10 @@ class FieldPlanner:
 
                 try:
                     self._view_check = view_checker(m)
-                except Exception:  # noqa: BLE001 - no robot: no shared views (stated)
+                except Exception as err:  # noqa: BLE001 - no robot: no shared views, stated
                     self._view_check = None
+                    self._view_check_error = " ".join(str(err).split())[:200] \
+                        or type(err).__name__
         return self._view_check
 
     def _group_p(self, members: tuple[int, ...], poses: np.ndarray) -> np.ndarray:
@@ -600,20 +650,54 @@ class FieldPlanner:
         return p
 
     def _expected(self, prev: list[tuple[np.ndarray, float]], k1: np.ndarray, p: np.ndarray,
-                  x3c: np.ndarray, nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  x3c: np.ndarray, nxt: np.ndarray, p3: np.ndarray | None = None,
+                  exhaustive: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Expected energy of k1 candidates (n, 3) and their best x3 index: the previous
-        visit's end distribution ``prev``, lower branch min over x3 candidates (m, 3)."""
+        visit's end distribution ``prev``, the lower branch the minimum over the x3
+        candidates (m, 3) (with one more move where x3 misses an MPOI, 1 - p3).
+
+        Branch and bound: the lower branch is at least one move plus the direct distance
+        to ``nxt`` (triangle inequality; half its square with the squared metric), so the
+        candidates are evaluated in increasing bound until the bound exceeds the best by
+        more than ``max(tie_tol, shared_view_tol)``; the others get +inf (their energy is
+        above that). ``exhaustive``: evaluate every candidate (tests).
+        """
         cm = self.cost
         c0 = sum(w * cm.cost(x, k1) for x, w in prev)
         cu = cm.cost(k1, nxt)
         leg2 = cm.cost(x3c, nxt)  # (m,)
+        if p3 is not None:  # one more move when x3 does not reach every MPOI
+            leg2 = leg2 + (1.0 - p3)
         if len(x3c) == 0:
             raise InfeasibleProblem("R_m", "no stance reaches every member's centre")
-        cl, arg = _lower_branch(np.ascontiguousarray(k1, dtype=np.float64),
-                                np.ascontiguousarray(x3c, dtype=np.float64),
-                                np.ascontiguousarray(leg2, dtype=np.float64), cm.power,
-                                float(cm.beta), float(cm.gamma))
-        return c0 + p * cu + (1.0 - p) * cl, arg
+        k1 = np.ascontiguousarray(k1, dtype=np.float64)
+        x3 = np.ascontiguousarray(x3c, dtype=np.float64)
+        leg2 = np.ascontiguousarray(leg2, dtype=np.float64)
+        n = len(k1)
+        e = np.full(n, np.inf)
+        arg = np.zeros(n, dtype=np.int64)
+        if exhaustive:
+            order = np.arange(n)
+            lb = np.full(n, -np.inf)
+        else:
+            t = np.hypot(k1[:, 0] - nxt[0], k1[:, 1] - nxt[1])
+            lb = c0 + p * cu + (1.0 - p) * (1.0 + cm.gamma * (t if cm.power == 1
+                                                              else 0.5 * t * t))
+            order = np.argsort(lb, kind="stable")
+        margin = max(self.config.tie_tol, self.config.shared_view_tol) + 1e-12
+        best, pos, chunk = math.inf, 0, 64
+        while pos < n:
+            idx = order[pos: pos + chunk]
+            if lb[idx[0]] > best + margin:
+                break
+            cl, a = _lower_branch(np.ascontiguousarray(k1[idx]), x3, leg2, cm.power,
+                                  float(cm.beta), float(cm.gamma))
+            e[idx] = c0[idx] + p[idx] * cu[idx] + (1.0 - p[idx]) * cl
+            arg[idx] = a
+            best = min(best, float(e[idx].min()))
+            pos += len(idx)
+            chunk = min(2 * chunk, 1024)
+        return e, arg
 
     def plan_visit(self, g: Group, prev: list[tuple[np.ndarray, float]],
                    nxt: np.ndarray) -> Visit:
@@ -630,7 +714,8 @@ class FieldPlanner:
             return Visit(g, k1, x3, p, views, vq, float(e))
         k1c, x3c = self._stances(g.members)
         p = self._group_p(g.members, k1c)
-        e, arg = self._expected(prev, k1c, p, x3c, nxt)
+        p3 = self._group_p(g.members, x3c)
+        e, arg = self._expected(prev, k1c, p, x3c, nxt, p3)
         b = int(np.argmin(e))
         # refinement: every R_o cell of the first member near the best k1, finer yaws
         best_k1 = k1c[b]
@@ -653,14 +738,15 @@ class FieldPlanner:
             kf = kf[in_ro(reg, kf, self._troi(i))]
         if len(kf):
             pf = self._group_p(g.members, kf)
-            ef, af = self._expected(prev, kf, pf, x3c, nxt)
+            ef, af = self._expected(prev, kf, pf, x3c, nxt, p3)
             bf = int(np.argmin(ef))
             if ef[bf] < e[b] - 1e-12:
-                k1, x3, pk, ek = kf[bf], x3c[af[bf]], float(pf[bf]), float(ef[bf])
+                k1, j3, pk, ek = kf[bf], int(af[bf]), float(pf[bf]), float(ef[bf])
             else:
-                k1, x3, pk, ek = best_k1, x3c[arg[b]], float(p[b]), float(e[b])
+                k1, j3, pk, ek = best_k1, int(arg[b]), float(p[b]), float(e[b])
         else:
-            k1, x3, pk, ek = best_k1, x3c[arg[b]], float(p[b]), float(e[b])
+            k1, j3, pk, ek = best_k1, int(arg[b]), float(p[b]), float(e[b])
+        x3 = x3c[j3]
         k1 = np.array([k1[0], k1[1], math.remainder(float(k1[2]), 2 * math.pi)])
         views, vq = self._views(g, k1)
         if len(views) > 1 and cfg.shared_views and cfg.shared_view_tol > 0:
@@ -672,8 +758,9 @@ class FieldPlanner:
                 va, qa = self._views(g, ka)
                 if len(va) == 1:
                     return Visit(g, ka.copy(), np.array(x3c[arg[alt]], dtype=float),
-                                 float(p[alt]), va, qa, float(e[alt]))
-        return Visit(g, k1, np.array(x3, dtype=float), pk, views, vq, ek)
+                                 float(p[alt]), va, qa, float(e[alt]),
+                                 float(p3[arg[alt]]))
+        return Visit(g, k1, np.array(x3, dtype=float), pk, views, vq, ek, float(p3[j3]))
 
     def _shared_view_stance(self, g: Group, k1c: np.ndarray, e: np.ndarray) -> int | None:
         """Index of the cheapest candidate in R_o of the group's enclosing disc, or None
@@ -697,7 +784,8 @@ class FieldPlanner:
         fs = cm.cost(starts[:, None, :], k1[None, :, :])
         te = p[None, :] * cm.cost(k1[None, :, :], ends[:, None, :]) \
             + (1 - p[None, :]) * cm.cost(x3[None, :, :], ends[:, None, :])
-        node = (1 - p) * cm.cost(k1, x3, forced_move=True)
+        p3 = np.array([v.p3 for v in visits])
+        node = (1 - p) * (cm.cost(k1, x3, forced_move=True) + (1 - p3))
         # an idle robot still goes from its start to its end
         return RouteProblem(np.maximum(C, 0), np.maximum(fs, 0), np.maximum(te, 0), node,
                             cm.cost(starts, ends))
@@ -715,15 +803,17 @@ class FieldPlanner:
                             cm.cost(s, e))
 
     def _order(self, problem: RouteProblem, makespan: float | None,
-               force: bool = False) -> Routes:
-        """The visiting order (``force``: optimise even when the config says not to)."""
+               force: bool = False, first: bool = False) -> Routes:
+        """The visiting order (``force``: optimise even when the config says not to;
+        ``first``: the first order, between group centres, which decides most of the
+        route: by default it gets twice the time of a round's re-order)."""
         cfg = self.config
         n = problem.C.shape[0]
         if (not cfg.optimise_order and not force) or cfg.route_method == "nearest_neighbour":
             return nearest_neighbour(problem)
         t = cfg.route_time_limit_s
         if t is None:
-            t = min(1.0, 0.1 + n / 250.0)
+            t = min(1.0, (0.1 + n / 250.0) if first else (0.05 + n / 500.0))
         k = problem.from_start.shape[0]
         if cfg.route_solutions is not None and (
                 cfg.route_method == "ortools"
@@ -776,10 +866,15 @@ class FieldPlanner:
         """
         if isinstance(robots, bool) or not isinstance(robots, int) or robots < 1:
             raise InputError(f"robots must be an integer >= 1, got {robots!r}")
-        self._check_field(fld)
-        self._field = fld
-        self._stance_cache = {}
-        self._reserve(len(fld))
+        cfg = self.config
+        if makespan is not None and (not cfg.optimise_order
+                                     or cfg.route_method == "nearest_neighbour"):
+            raise ConfigError("a makespan needs the optimised order (the nearest-neighbour "
+                              "order ignores it): drop --makespan or --order "
+                              "nearest_neighbour")
+        if makespan is not None and not (math.isfinite(makespan) and makespan > 0):
+            raise InputError(f"makespan must be a finite number > 0, got {makespan!r}")
+        self._use(fld)
         starts = self._poses(start, robots, "start")
         ends = self._poses(end, robots, "end")
         import time
@@ -789,42 +884,66 @@ class FieldPlanner:
             self._serveable(i)
         groups = self.make_groups()
         t_groups = time.perf_counter() - t0
-        routes = self._order(self._proxy_problem(groups, starts, ends), makespan)
+        # the first order, between group centres: without the makespan (the bound applies
+        # to the planned visits' energies, not to this proxy's)
+        routes = self._order(self._proxy_problem(groups, starts, ends), None, first=True)
         orders = [list(o) for o in routes.orders]
-        best = None
+        best: tuple | None = None
         prev_visits: dict[int, Visit] | None = None
-        history = []
+        history: list[float] = []
         longest = math.inf
-        for _round in range(self.config.rounds):
+        method = routes.method
+
+        def consider(total: float, orders: list[list[int]], vis: list[Visit],
+                     costs: Sequence[float]) -> bool:
+            """Keep (total, orders, visits, costs) if within the makespan and best so far."""
+            nonlocal best, longest
+            longest = min(longest, float(max(costs)))
+            if makespan is not None and max(costs) > makespan * (1 + 1e-9):
+                return False
+            if best is None or total < best[0] - 1e-12:
+                best = (total, [list(o) for o in orders], vis, tuple(float(c) for c in costs))
+                return True
+            return False
+
+        for _round in range(cfg.rounds):
+            before = best[0] if best is not None else math.inf
             visits = self._plan_routes(groups, orders, starts, ends, prev_visits)
             vis = [visits[g] for g in range(len(groups))]
             prob = self._problem(vis, starts, ends)
             costs = route_cost(prob, [tuple(o) for o in orders])
             total = float(sum(costs))
             history.append(total)
-            longest = min(longest, float(max(costs)))
-            within = makespan is None or max(costs) <= makespan * (1 + 1e-9)
-            if within and (best is None or total < best[0] - 1e-12):
-                best = (total, [list(o) for o in orders], vis, tuple(float(c) for c in costs))
-            if not self.config.optimise_order:
-                break
-            new = self._order(prob, makespan)
-            new_orders = [list(o) for o in new.orders]
-            if new_orders == orders:
-                break
+            improved = consider(total, orders, vis, costs)
+            new_orders = orders
+            if cfg.optimise_order:
+                try:
+                    new = self._order(prob, makespan)
+                except InfeasibleProblem:
+                    new = None  # no order of these visits fits: keep what was found
+                if new is not None:
+                    method = new.method
+                    new_orders = [list(o) for o in new.orders]
+                    # the new order with the same visits is a plan too (exact energy)
+                    nc = route_cost(prob, [tuple(o) for o in new_orders])
+                    improved |= consider(float(sum(nc)), new_orders, vis, nc)
+            gain = (before - best[0]) / max(abs(best[0]), 1e-12) if best is not None \
+                and math.isfinite(before) else math.inf
+            if _round > 0 and (not improved or gain < cfg.round_tol):
+                break  # the visits are planned between their neighbours; little moves
             orders, prev_visits = new_orders, visits
         if best is None:
             raise InfeasibleProblem(
                 "makespan", f"makespan {makespan:.6g}: the planned routes exceed it (the "
-                            f"visits re-planned between their neighbours cost more than the "
-                            f"order assumed); the smallest longest route found is "
+                            f"visits re-planned between their neighbours cost more than "
+                            f"the bound); the smallest longest route planned is "
                             f"{longest:.6g}")
-        assert best is not None
         total, orders, vis, costs = best
         info = {"groups": len(groups), "rounds": len(history), "round_energies": history,
-                "route_method": routes.method, "seconds_grouping": t_groups,
+                "route_method": method, "seconds_grouping": t_groups,
                 "seconds": time.perf_counter() - t0,
-                "images": int(sum(len(v.views) for v in vis))}
+                "images": int(sum(len(v.views) for v in vis)),
+                "shared_views": self._view_status()}
         base = None
         if baseline:
             b = self.one_at_a_time(fld, starts, ends, order="nearest_neighbour",
@@ -853,9 +972,7 @@ class FieldPlanner:
             raise ConfigError(f"algorithm {algorithm!r} is not one of 'b', 'c'")
         if isinstance(robots, bool) or not isinstance(robots, int) or robots < 1:
             raise InputError(f"robots must be an integer >= 1, got {robots!r}")
-        self._check_field(fld)
-        self._field = fld
-        self._reserve(len(fld))
+        self._use(fld)
         starts = self._poses(start, robots, "start")
         ends = self._poses(end, robots, "end")
         c = np.array([[t.x, t.y] for t in fld.trois])
@@ -865,7 +982,8 @@ class FieldPlanner:
         if order == "nearest_neighbour":
             orders = [list(o) for o in nearest_neighbour(proxy).orders]
         else:
-            orders = [list(o) for o in self._order(proxy, None, force=True).orders]
+            orders = [list(o) for o in self._order(proxy, None, force=True,
+                                                   first=True).orders]
         planner = self.capm if algorithm == "c" else DecoupledPlanner(
             self.regions, self.cost, self.mpoi, self.search)
         vis: list[Visit | None] = [None] * len(fld)
@@ -912,8 +1030,7 @@ class FieldPlanner:
             replan: Re-plan each k1 from the actual pose.
         """
         fld = plan.field
-        self._check_field(fld)
-        self._field = fld
+        self._use(fld)
         n = len(fld)
         if isinstance(mpois, np.random.Generator):
             m = np.array([self.mpoi.sample(mpois, np.array([t.x, t.y]), t.r, 1)[0]
@@ -966,9 +1083,13 @@ class FieldPlanner:
                 v = plan.visits[g]
                 nxt = plan.visits[order[k + 1]].k1 if k + 1 < len(order) else plan.ends[r]
                 k1 = v.k1
-                if replan and k > 0:
+                if replan:
                     k1 = self.plan_visit(v.group, [(st["cur"], 1.0)], nxt).k1
                     replans += 1
+                if not all(in_ro(reg, k1, self._troi(i))[0] for i in v.group.members):
+                    raise InfeasibleProblem("R_o", f"visit of TROIs "
+                                            f"{[fld.trois[i].id for i in v.group.members]}: "
+                                            f"its stance does not observe them all")
                 go(k1)
                 left = [i for i in v.group.members if not ok(st["cur"], i)]
                 for i in v.group.members:

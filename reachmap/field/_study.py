@@ -13,13 +13,15 @@ against MPOIs drawn from the MPOI model (the same MPOIs for every method):
 ``decoupled_opt``         (iv) the decoupled baseline (Alg. b) in the optimised order
 ``joint_no_stances``      (iii) without shared stances (every TROI its own visit)
 ``joint_nn``              (iii) in nearest-neighbour order of the visits
+``joint_no_views``        (iii) with one close-up per TROI (no shared views)
 ========================  ==============================================================
 
-(iii) without shared views has the energy of (iii) (views change the number of images,
-not the body motion): its row reports the images saved instead. One-at-a-time plans are
-executed as planned (their k1 fixed, repositioning after the view); joint plans re-plan
-each k1 from the actual pose (``FieldPlanner.simulate``). Success is the arm's IK at the
-stance the tool acts from (``default_verifier``), as in the Table II study.
+Shared views change the number of images; the energy only through the stance they may
+prefer (at most ``FieldConfig.shared_view_tol`` per group) and what follows from it.
+One-at-a-time plans are executed as planned (their k1 fixed, repositioning after the
+view); joint plans re-plan each k1 from the actual pose (``FieldPlanner.simulate``).
+Success is the arm's IK at the stance the tool acts from (``default_verifier``), as in the
+Table II study.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ from reachmap.planning import CostModel, MPOIModel
 from reachmap.planning.planners import Verifier
 from reachmap.planning.regions import Regions
 
-METHODS = ("capm_nn", "capm_opt", "joint", "decoupled_opt", "joint_no_stances", "joint_nn")
+METHODS = ("capm_nn", "capm_opt", "joint", "decoupled_opt", "joint_no_stances", "joint_nn",
+           "joint_no_views")
 LAYOUTS = ("uniform", "thomas")
 
 
@@ -178,7 +181,9 @@ def _setup(regions: Regions, cfg: FieldStudyConfig, cost: CostModel | None,
                                          FieldConfig(shared_stances=False,
                                                      route_solutions=rs)),
         "joint_nn": FieldPlanner(regions, cost, mpoi,
-                                 FieldConfig(optimise_order=False, route_solutions=rs))})
+                                 FieldConfig(optimise_order=False, route_solutions=rs)),
+        "joint_no_views": FieldPlanner(regions, cost, mpoi,
+                                       FieldConfig(shared_views=False, route_solutions=rs))})
 
 
 def _worker_init(payload: bytes) -> None:
