@@ -412,6 +412,7 @@ class FieldPlanner:
         self._view_check_error = ""
         self._stance_cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._moves_cache: dict[tuple[int, ...], float] = {}
+        self._p_cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._field: Field | None = None
         self._sub_cache: dict[tuple, np.ndarray] = {}
         self._tree_cache: dict[tuple, tuple[np.ndarray, Any]] = {}
@@ -437,6 +438,7 @@ class FieldPlanner:
         if self._field is not fld:
             self._stance_cache = {}
             self._moves_cache = {}
+            self._p_cache = {}
             self._field = fld
         self._reserve(len(fld))
 
@@ -538,9 +540,9 @@ class FieldPlanner:
         hit = self._moves_cache.get(members)
         if hit is None:
             k1, x3 = self._stances(members)
-            p = float(self._group_p(members, k1).max()) if len(k1) else 0.0
+            p = float(self._candidate_p(members)[0].max()) if len(k1) else 0.0
             p3 = 1.0 if len(members) == 1 else (
-                float(self._group_p(members, x3).max()) if len(x3) else 0.0)
+                float(self._candidate_p(members)[1].max()) if len(x3) else 0.0)
             hit = self._moves_cache[members] = 1.0 + (1.0 - p) * (1.0 + (1.0 - p3))
         return hit
 
@@ -640,6 +642,15 @@ class FieldPlanner:
                                    self.mpoi)
         return p
 
+    def _candidate_p(self, members: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """p_G over the group's k1 and x3 candidates (:meth:`_stances`), cached per field."""
+        hit = self._p_cache.get(members)
+        if hit is None:
+            k1c, x3c = self._stances(members)
+            hit = self._p_cache[members] = (self._group_p(members, k1c),
+                                            self._group_p(members, x3c))
+        return hit
+
     def group_probability(self, members: Sequence[int], poses: np.ndarray) -> np.ndarray:
         """P[every member's MPOI is reachable from the pose] = prod_i p_i, shape (n,), p_i
         by the reference numba evaluator (eq. 12), for poses (n, 3)."""
@@ -713,8 +724,7 @@ class FieldPlanner:
             views, vq = self._views(g, k1)
             return Visit(g, k1, x3, p, views, vq, float(e))
         k1c, x3c = self._stances(g.members)
-        p = self._group_p(g.members, k1c)
-        p3 = self._group_p(g.members, x3c)
+        p, p3 = self._candidate_p(g.members)
         e, arg = self._expected(prev, k1c, p, x3c, nxt, p3)
         b = int(np.argmin(e))
         # refinement: every R_o cell of the first member near the best k1, finer yaws
