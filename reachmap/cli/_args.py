@@ -158,9 +158,10 @@ def positive_int(text: str) -> int:
     return v
 
 
-def writable_target(path: Path) -> None:
+def writable_target(path: Path, suffixes: tuple[str, ...] | None = (".h5", ".hdf5")) -> None:
     """Fail early (before a long build) when the output cannot be written: a probe file is
-    created and removed in the output folder (``os.access`` says yes to root on /proc)."""
+    created and removed in the output folder (``os.access`` says yes to root on /proc);
+    the folder is made when missing; ``suffixes``: the file endings accepted (None: any)."""
     import tempfile
 
     if not str(path) or str(path) in (".", ".."):
@@ -175,8 +176,8 @@ def writable_target(path: Path) -> None:
             raise InputError(f"cannot create output folder {d}: {err.strerror or err}") from err
     if not d.is_dir():
         raise InputError(f"output folder {d} is not a directory")
-    if path.suffix not in (".h5", ".hdf5"):
-        raise InputError(f"output file {path} must end in .h5 or .hdf5")
+    if suffixes is not None and path.suffix not in suffixes:
+        raise InputError(f"output file {path} must end in {' or '.join(suffixes)}")
     try:
         fd, probe = tempfile.mkstemp(dir=d, prefix=".reachmap-probe-")
         os.close(fd)

@@ -9,12 +9,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from reachmap.cli._args import ReachmapParser, allow_negative_values, positive_int
+from reachmap.cli._args import (
+    ReachmapParser,
+    allow_negative_values,
+    positive_int,
+    writable_target,
+)
 from reachmap.errors import InputError
 
 ORDERS = ("optimised", "nearest_neighbour")
@@ -183,42 +186,25 @@ def _setup(a: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
 
 def _check_out(path: str, what: str = "--out") -> Path:
     """Fail before the planning when ``path`` cannot be written (a folder, a parent that
-    cannot be made or written to); returns it."""
+    cannot be made or written to: :func:`~reachmap.cli._args.writable_target`); returns
+    it."""
     p = Path(path)
     if not str(path).strip():
         raise InputError(f"{what}: empty path")
     if p.is_dir():
         raise InputError(f"{what} {p} is a folder, not a file")
-    d = p.parent if str(p.parent) else Path(".")
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=d, prefix=".reachmap-probe-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        raise InputError(f"{what}: cannot write into {d}: {err.strerror or err}") from None
+    writable_target(p, suffixes=None)
     return p
 
 
 def _write_text(path: Path, text: str) -> None:
-    """Write a file atomically (a temporary file renamed over the target), with the mode
-    the umask gives a new file."""
-    from reachmap.io.hdf5 import _umask  # the process umask, read without changing it
+    """Write a file atomically (:func:`reachmap.io.atomic.atomic_write`)."""
+    from reachmap.io.atomic import atomic_write
 
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w") as f:
-            os.fchmod(f.fileno(), 0o666 & ~_umask())
-            f.write(text)
-        os.replace(tmp, path)
+        atomic_write(path, text.encode("utf-8"))
     except OSError as err:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         raise InputError(f"cannot write {path}: {err.strerror or err}") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _write_json(path: str, obj: Any) -> None:
@@ -345,8 +331,9 @@ def cmd_field_study(a: argparse.Namespace) -> int:
     """``reachmap field study``: the study table (and study.json, table.txt in --out)."""
     import sys
 
-    from reachmap.cli.plan import _models, _regions
+    from reachmap.cli.plan import _models, _regions, parse_numbers
     from reachmap.field._study import FieldStudyConfig, run_field_study
+
     def ints(text: str, what: str) -> tuple[int, ...]:
         try:
             v = tuple(int(x) for x in text.split(","))
@@ -357,11 +344,8 @@ def cmd_field_study(a: argparse.Namespace) -> int:
         return v
 
     sizes = ints(a.sizes, "--sizes")
-    try:
-        plot = tuple(float(x) for x in a.plot_size.split(","))
-    except ValueError:
-        raise InputError(f"--plot-size: X,Y in metres, got {a.plot_size!r}") from None
-    if len(plot) != 2 or not all(math.isfinite(v) and v > 0 for v in plot):
+    plot = parse_numbers(a.plot_size, 2, "--plot-size", "X,Y in metres")
+    if min(plot) <= 0:
         raise InputError(f"--plot-size: two finite sizes > 0 m, got {a.plot_size!r}")
     if a.seed < 0:
         raise InputError(f"--seed must be >= 0, got {a.seed}")

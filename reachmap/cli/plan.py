@@ -46,21 +46,12 @@ if TYPE_CHECKING:
 
 # ------------------------------------------------------------------------- parsing
 def parse_numbers(text: str, n: int, what: str, names: str) -> list[float]:
-    """Parse exactly ``n`` comma-separated finite numbers, else raise InputError."""
-    parts = str(text).split(",")
-    if len(parts) != n:
-        raise InputError(f"{what}: expected {names} ({n} comma-separated numbers), "
-                         f"got {text!r}")
-    out = []
-    for p in parts:
-        try:
-            v = float(p)
-        except ValueError:
-            raise InputError(f"{what}: {p.strip()!r} is not a number in {text!r}") from None
-        if not math.isfinite(v):
-            raise InputError(f"{what}: numbers must be finite, got {p.strip()!r} in {text!r}")
-        out.append(v)
-    return out
+    """Exactly ``n`` comma-separated finite numbers, else InputError:
+    :func:`reachmap.field.parse_numbers` (the one definition; imported here, not when the
+    CLI starts)."""
+    from reachmap.field import parse_numbers as _parse_numbers
+
+    return _parse_numbers(text, n, what, names)
 
 
 def parse_pose(text: str, what: str) -> np.ndarray:

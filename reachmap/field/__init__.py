@@ -24,6 +24,7 @@ from reachmap.field._input import (
     Field,
     Troi,
     check_radii,
+    parse_numbers,
     parse_pose,
     read_field,
 )
@@ -86,6 +87,7 @@ __all__ = [
     "min_makespan",
     "nearest_neighbour",
     "ortools",
+    "parse_numbers",
     "parse_pose",
     "read_field",
     "route_cost",

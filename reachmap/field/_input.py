@@ -422,15 +422,13 @@ def check_radii(field: Field, r_min: float, r_max: float, tol: float = 1e-9) -> 
                          f"[{r_min:g}, {r_max:g}] m{more}")
 
 
-def parse_pose(text: str, what: str) -> np.ndarray:
-    """``"x,y,yaw"`` [m, m, rad] -> array (3,); ``what`` names the option in errors.
-
-    Exactly three comma-separated finite numbers. The CLI's poses (``--start``, ``--end``,
-    ``--body``) are parsed by this function.
-    """
+def parse_numbers(text: str, n: int, what: str, names: str) -> list[float]:
+    """Exactly ``n`` comma-separated finite numbers from ``text``, else an InputError
+    naming the option ``what`` and the expected ``names`` (e.g. ``"x,y,yaw"``). The CLI's
+    number lists (poses, TROIs, ``--rings``) are parsed by this function."""
     parts = str(text).split(",")
-    if len(parts) != 3:
-        raise InputError(f"{what}: expected x,y,yaw (3 comma-separated numbers), got "
+    if len(parts) != n:
+        raise InputError(f"{what}: expected {names} ({n} comma-separated numbers), got "
                          f"{_show(text)}")
     out = []
     for part in parts:
@@ -443,4 +441,13 @@ def parse_pose(text: str, what: str) -> np.ndarray:
             raise InputError(f"{what}: numbers must be finite, got {_show(part.strip())} in "
                              f"{_show(text)}")
         out.append(v)
-    return np.array(out)
+    return out
+
+
+def parse_pose(text: str, what: str) -> np.ndarray:
+    """``"x,y,yaw"`` [m, m, rad] -> array (3,); ``what`` names the option in errors.
+
+    Exactly three comma-separated finite numbers (:func:`parse_numbers`). The CLI's poses
+    (``--start``, ``--end``, ``--body``) are parsed by this function.
+    """
+    return np.array(parse_numbers(text, 3, what, "x,y,yaw"))

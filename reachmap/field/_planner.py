@@ -33,6 +33,7 @@ candidate (the lower branch's x3 minimised over a grid of the intersection of R_
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -55,7 +56,7 @@ from reachmap.field._route import (
 from reachmap.planning import CapmPlanner, CostModel, DecoupledPlanner, MPOIModel, SearchConfig
 from reachmap.planning import _geometry as geo
 from reachmap.planning.planners import Verifier, plan_layers
-from reachmap.planning.regions import MapRegions, Regions, in_rm, in_ro
+from reachmap.planning.regions import MapRegions, Regions, in_rm, in_ro, poses_from_points
 
 ViewCheck = Callable[[np.ndarray, np.ndarray, float], bool]
 """``check(q (nq,), centre_in_B (2,), r) -> bool``: does the close-up taken with arm
@@ -411,7 +412,6 @@ class FieldPlanner:
         self._view_check_tried = view_check is not None
         self._view_check_error = ""
         self._stance_cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
-        self._moves_cache: dict[tuple[int, ...], float] = {}
         self._p_cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._field: Field | None = None
         self._sub_cache: dict[tuple, np.ndarray] = {}
@@ -437,7 +437,6 @@ class FieldPlanner:
         self._check_field(fld)
         if self._field is not fld:
             self._stance_cache = {}
-            self._moves_cache = {}
             self._p_cache = {}
             self._field = fld
         self._reserve(len(fld))
@@ -489,11 +488,15 @@ class FieldPlanner:
             hit = self._sub_cache[key] = _subset(pts(), cell, limit)
         return hit
 
+    def _layer_key(self, r: float) -> Any:
+        """What R_o depends on for a TROI radius r [m]: the map layer (rings: r itself)."""
+        return self.regions.layer(r) if hasattr(self.regions, "layer") else r
+
     def _ro_tree(self, r: float) -> tuple[np.ndarray, Any]:
         """R_o points of radius r in B and their KD-tree (cached per layer)."""
         from scipy.spatial import cKDTree
 
-        key = ("tree", self.regions.layer(r) if hasattr(self.regions, "layer") else r)
+        key = ("tree", self._layer_key(r))
         hit = self._tree_cache.get(key)
         if hit is None:
             pts, _ = self.regions.ro_points(r)
@@ -511,15 +514,13 @@ class FieldPlanner:
         t0 = self._troi(members[0])
         cell = cfg.stride * reg.resolution
         lim = max(1, cfg.max_candidates // len(yaws) * 4)
-        sub = self._sub(("ro", reg.layer(float(t0[2])) if hasattr(reg, "layer")
-                         else float(t0[2])), lambda: reg.ro_points(float(t0[2]))[0], cell, lim)
-        k1 = np.concatenate([np.column_stack([geo.body_positions(t0[:2], sub, float(a)),
-                                              np.full(len(sub), a)]) for a in yaws])
+        sub = self._sub(("ro", self._layer_key(float(t0[2]))),
+                        lambda: reg.ro_points(float(t0[2]))[0], cell, lim)
+        k1 = poses_from_points(t0[:2], sub, yaws)
         for i in members[1:]:
             k1 = k1[in_ro(reg, k1, self._troi(i))]
         subm = self._sub(("rm",), lambda: reg.rm_points()[0], cell, lim)
-        x3 = np.concatenate([np.column_stack([geo.body_positions(t0[:2], subm, float(a)),
-                                              np.full(len(subm), a)]) for a in yaws])
+        x3 = poses_from_points(t0[:2], subm, yaws)
         for i in members[1:]:
             x3 = x3[in_rm(reg, x3, self._troi(i)[:2])]
         rng = np.random.default_rng(len(members))
@@ -537,14 +538,10 @@ class FieldPlanner:
         """Expected body moves of a visit of ``members`` at its best stances [-]:
         ``1 + (1 - p) (1 + (1 - p3))`` with p, p3 the largest p_G over the k1 and x3
         candidates (p3 = 1 for one TROI)."""
-        hit = self._moves_cache.get(members)
-        if hit is None:
-            k1, x3 = self._stances(members)
-            p = float(self._candidate_p(members)[0].max()) if len(k1) else 0.0
-            p3 = 1.0 if len(members) == 1 else (
-                float(self._candidate_p(members)[1].max()) if len(x3) else 0.0)
-            hit = self._moves_cache[members] = 1.0 + (1.0 - p) * (1.0 + (1.0 - p3))
-        return hit
+        pk1, px3 = self._candidate_p(members)
+        p = float(pk1.max()) if len(pk1) else 0.0
+        p3 = 1.0 if len(members) == 1 else (float(px3.max()) if len(px3) else 0.0)
+        return 1.0 + (1.0 - p) * (1.0 + (1.0 - p3))
 
     def make_groups(self) -> list[Group]:
         """Greedy grouping (single linkage by centre distance): a pair of groups merges when
@@ -887,8 +884,6 @@ class FieldPlanner:
         self._use(fld)
         starts = self._poses(start, robots, "start")
         ends = self._poses(end, robots, "end")
-        import time
-
         t0 = time.perf_counter()
         for i in range(len(fld)):
             self._serveable(i)
@@ -1002,9 +997,8 @@ class FieldPlanner:
                 continue
             plans = plan_layers([planner] * len(seq), starts[k],
                                 [self._troi(i) for i in seq], ends[k])
-            for i, pl in zip(seq, plans, strict=True):
-                p = float(self.capm.probability_fast(pl.k1, self._troi(i))[0])
-                vis[i] = Visit(groups[i], pl.k1, pl.k3, p, ((i,),),
+            for i, pl in zip(seq, plans, strict=True):  # pl.p: the same fast evaluator
+                vis[i] = Visit(groups[i], pl.k1, pl.k3, float(pl.p), ((i,),),
                                (self.regions.ro_witness(pl.k1, self._troi(i)),),
                                float(pl.expected_energy))
         full = [v for v in vis if v is not None]
@@ -1070,9 +1064,7 @@ class FieldPlanner:
             in 2 x 2."""
             pts = self._sub(("rm_eroded",), lambda: ereg.rm_points()[0],
                             2 * reg.resolution, 1 << 30)
-            cand = np.concatenate([np.column_stack([geo.body_positions(m[idx[0]], pts,
-                                                                       float(a)),
-                                                    np.full(len(pts), a)]) for a in yaws])
+            cand = poses_from_points(m[idx[0]], pts, yaws)
             for i in idx[1:]:
                 cand = cand[in_rm(ereg, cand, m[i])]
             return cand

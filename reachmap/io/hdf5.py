@@ -60,6 +60,7 @@ import h5py
 import numpy as np
 
 from reachmap.errors import InputError, MapFormatError, MapMismatchError, ReachmapError
+from reachmap.io.atomic import process_umask as _umask
 from reachmap.maps import (
     HEIGHT_TOL,
     READABLE_SCHEMAS,
@@ -696,17 +697,6 @@ def _fsync_dir(p: str) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def _umask() -> int:
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0o022
 
 
 _H5_ERRNO = re.compile(r"errno = (\d+)")

@@ -107,16 +107,18 @@ def candidates_ro(regions: Regions, troi: np.ndarray, yaws: np.ndarray) -> np.nd
     tx, ty, r = check_troi(troi)
     regions.check_radius(r)
     pts, _ = regions.ro_points(r)
-    return _poses_from_points(np.array([tx, ty]), pts, yaws)
+    return poses_from_points(np.array([tx, ty]), pts, yaws)
 
 
 def candidates_rm(regions: Regions, point: np.ndarray, yaws: np.ndarray) -> np.ndarray:
     """World body poses (n, 3) in R_m(point) on the yaw grid ``yaws`` [rad] (all points)."""
     pts, _ = regions.rm_points()
-    return _poses_from_points(_check_point(point), pts, yaws)
+    return poses_from_points(_check_point(point), pts, yaws)
 
 
-def _poses_from_points(target: np.ndarray, pts: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+def poses_from_points(target: np.ndarray, pts: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """World body poses (n * len(yaws), 3) putting the world ``target`` (2,) at each
+    position ``pts`` (n, 2) in B, for every yaw of ``yaws`` [rad] in turn."""
     out = []
     for a in np.atleast_1d(np.asarray(yaws, dtype=float)):
         xy = geo.body_positions(target, pts, float(a))

@@ -34,14 +34,13 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from reachmap.errors import ConfigError, ReachmapError
-from reachmap.io.hdf5 import _umask  # the process umask, read without changing it
+from reachmap.io.atomic import atomic_write as _atomic_write
 from reachmap.sweep._spec import Design, SweepSpec, format_value
 
 CSV_NAME = "designs.csv"
@@ -156,25 +155,6 @@ def read_rows(out_dir: str | Path) -> list[Row]:
             raise ConfigError(f"{p}: bad index {raw.get('index')!r}") from None
         rows.append(row)
     return rows
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``path`` atomically: a temporary file in its folder, flushed, renamed over it
-    (a reader sees the old file or the new one), with the permissions of a new file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def write_rows(out_dir: Path, rows: Sequence[Row], cols: Sequence[str]) -> None:
