@@ -93,9 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--map", default="maps/spot_z1.h5",
                     help="a default 1 cm map whose recorded times size the paper tasks")
     ap.add_argument("--threads-per-worker", type=int, default=None,
-                    help="threads of each local worker (default: the cores shared out, so "
-                         "1 worker has 2 numba threads on 2 cores; 1 measures the scaling "
-                         "per core)")
+                    help="threads of each local worker, as the CLI's --threads-per-worker "
+                         "(default: the cores shared out, so 1 worker has 2 numba threads "
+                         "on 2 cores; 1 measures the scaling per core)")
     ap.add_argument("--sweep-only", action="store_true", help="only the sweep ratio")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)

@@ -114,6 +114,7 @@ KINDS: dict[tuple[str, str], str] = {
     ("build", "--floods"): "pos_int",
     ("build", "--target-heights"): "heights",
     ("build", "--workers"): "pos_int",
+    ("build", "--threads-per-worker"): "pos_int",
     ("classify", "--height"): "float",
     ("plan", "--height"): "float",
     ("prob", "--height"): "float",

@@ -76,6 +76,34 @@ def test_open_client_refuses_both_or_no_workers():
         assert c is None
 
 
+def test_threads_per_worker_only_with_a_local_cluster(tmp_path, capsys):
+    from reachmap.builder.distributed import open_client
+    from reachmap.cli import _main
+
+    for kw in ({}, {"scheduler": "tcp://127.0.0.1:1"}):
+        with pytest.raises(ConfigError, match="--threads-per-worker .* --workers N"):
+            with open_client(threads=1, **kw):
+                pass
+    out = tmp_path / "m.h5"
+    assert _main.main(["build", "--threads-per-worker", "1", "--out", str(out),
+                       "--no-progress"]) == 2
+    assert "--threads-per-worker" in capsys.readouterr().err and not out.exists()
+    with pytest.raises(SystemExit) as e:
+        _main.main(["build", "--threads-per-worker", "0", "--workers", "1"])
+    assert e.value.code == 2
+
+
+@pytest.mark.slow
+def test_threads_per_worker_reach_the_local_workers():
+    pytest.importorskip("distributed")
+    from reachmap.builder.distributed import local_cluster_threads, open_client
+
+    with open_client(workers=1, threads=1) as c:
+        assert list(c.nthreads().values()) == [1]
+    with open_client(workers=1) as c:  # default: the cores shared out
+        assert list(c.nthreads().values()) == [local_cluster_threads(1)]
+
+
 def test_unreachable_scheduler_is_one_clear_error():
     from reachmap.builder.distributed import open_client
 

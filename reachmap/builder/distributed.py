@@ -55,12 +55,16 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
             :func:`local_cluster_threads`: the cores shared out).
 
     Raises:
-        ConfigError: both given, or ``workers`` < 1.
+        ConfigError: both given, ``workers`` < 1, or ``threads`` without ``workers``.
         ReachmapError: Dask missing, or the scheduler cannot be reached.
     """
     if workers is not None and scheduler is not None:
         raise ConfigError("give --workers N (a local cluster) or --scheduler ADDR (an "
                           "existing one), not both")
+    if threads is not None and workers is None:
+        raise ConfigError("--threads-per-worker sets the workers of a local cluster: give "
+                          "it with --workers N (an existing cluster's workers have their "
+                          "own --nthreads)")
     if workers is None and scheduler is None:
         yield None
         return

@@ -158,6 +158,14 @@ def positive_int(text: str) -> int:
     return v
 
 
+def add_threads_option(parser: argparse.ArgumentParser) -> None:
+    """``--threads-per-worker T`` of the commands that start a local Dask cluster."""
+    parser.add_argument("--threads-per-worker", type=positive_int, metavar="T",
+                        help="numba threads of each local worker (default: the cores shared "
+                             "out, so --workers 1 uses every core; 1: one core per worker, "
+                             "the Dask worker's --nthreads 1)")
+
+
 def writable_target(path: Path, suffixes: tuple[str, ...] | None = (".h5", ".hdf5")) -> None:
     """Fail early (before a long build) when the output cannot be written: a probe file is
     created and removed in the output folder (``os.access`` says yes to root on /proc);

@@ -16,6 +16,7 @@ from typing import Any
 from reachmap.cli._args import (
     DEFAULT_MAP_DIR,
     ReachmapParser,
+    add_threads_option,
     allow_negative_values,
     nonneg_int,
     positive_float,
@@ -33,7 +34,7 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
                    r_max: float | None = None, r_step: float | None = None,
                    progress: bool = True, quiet: bool = False, floods: int | None = None,
                    heights: tuple[float, ...] = (0.0,), workers: int | None = None,
-                   scheduler: str | None = None):
+                   scheduler: str | None = None, threads: int | None = None):
     """Build and save a map (the work behind ``reachmap build``); returns the ReachMap
     (a MapStack for several target heights).
 
@@ -51,6 +52,7 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
         workers, scheduler: build on a local Dask cluster of that many workers, or on the
             cluster of that scheduler (:func:`reachmap.builder.distributed.open_client`);
             neither: in this process.
+        threads: numba threads of each local worker (None: the cores shared out).
     """
     from reachmap.builder import BuildConfig, build_map_file
     from reachmap.builder.distributed import open_client
@@ -72,7 +74,7 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
                                       r_step=r_step), collision=collision, seed=seed,
                       n_samples=samples, floods=floods)
     t = time.perf_counter()
-    with open_client(workers, scheduler) as client:
+    with open_client(workers, scheduler, threads=threads) as client:
         m = build_map_file(src, out, cfg, progress=progress, overwrite=True, heights=heights,
                            client=client)
     if not quiet:
@@ -93,7 +95,7 @@ def cmd_build(a: argparse.Namespace) -> int:
     m = build_command_map(robot, out, a.resolution, not a.no_collision, a.seed, a.samples,
                        a.r_min, a.r_max, a.r_step, progress=not a.no_progress,
                        floods=a.floods, heights=a.target_heights, workers=a.workers,
-                       scheduler=a.scheduler)
+                       scheduler=a.scheduler, threads=a.threads_per_worker)
     print_summary(m, out)  # a MapStack: the table of layers, then each layer
     return 0
 
@@ -182,6 +184,7 @@ def _build_options(b: ReachmapParser) -> None:
                           "map; needs reachmap[distributed])")
     par.add_argument("--scheduler", metavar="ADDR",
                      help="build on the Dask cluster of this scheduler (tcp://HOST:PORT)")
+    add_threads_option(b)
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_build)
 

@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from reachmap.cli._args import ReachmapParser, positive_int
+from reachmap.cli._args import ReachmapParser, add_threads_option, positive_int
 from reachmap.errors import InputError
 
 
@@ -33,7 +33,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
           f"{', '.join(spec.parameters)}; {100 * spec.resolution:g} cm cells, r = "
           f"{', '.join(f'{r:g}' for r in spec.radii)} m"
           + (f"; {n_bad} cannot be made (see their rows)" if n_bad else ""), flush=True)
-    with open_client(a.workers, a.scheduler) as client:
+    with open_client(a.workers, a.scheduler, threads=a.threads_per_worker) as client:
         rows = run_sweep(spec, out, client=client, study=a.study, progress=not a.no_progress)
     print(summary_table(rows, spec))
     failed = [r for r in rows if r["status"] != "ok"]
@@ -72,6 +72,7 @@ def _sweep_options(s: ReachmapParser) -> None:
                    help="build on a local Dask cluster of N worker processes")
     g.add_argument("--scheduler", metavar="ADDR",
                    help="build on an existing Dask cluster (tcp://HOST:PORT)")
+    add_threads_option(s)
     s.add_argument("--study", type=positive_int, metavar="N",
                    help="also run the Table II study with N TROIs on each design's map "
                         "(study_* columns)")
