@@ -74,5 +74,42 @@ def test_dependencies_point_one_way(layer):
             parts = mod.split(".")
             if parts[0] != "reachmap" or len(parts) < 2 or mod == "reachmap":
                 continue
-            assert parts[1] in allowed | {"_jitcache", "_threads"}, (
+            assert parts[1] in allowed | {"_jitcache", "_threads", "_arraycopy"}, (
                 f"{path.relative_to(REPO)} imports {mod}")
+
+
+
+def _array_slice_assignments(source: str) -> list[str]:
+    """``x[..., :] = <not a number>`` inside numba-decorated functions of ``source``, as
+    ``"LINE: statement"``."""
+    out = []
+    for fn in ast.walk(ast.parse(source)):
+        if not isinstance(fn, ast.FunctionDef) or not any(
+                "jit" in ast.unparse(d) for d in fn.decorator_list):
+            continue
+        for node in ast.walk(fn):
+            if not (isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Subscript)):
+                continue
+            if not any(isinstance(x, ast.Slice) for x in ast.walk(node.targets[0].slice)):
+                continue
+            v = node.value.operand if isinstance(node.value, ast.UnaryOp) else node.value
+            number = isinstance(v, ast.Constant) or ast.unparse(v) in ("np.nan", "np.inf")
+            if not number:
+                out.append(f"{node.lineno}: {ast.unparse(node)}")
+    return out
+
+
+def test_kernels_copy_vectors_without_slice_assignment():
+    """numba compiles a string-formatting error path for every slice assignment from an
+    array (about 4 s per process on first use, reachmap._arraycopy): kernels use
+    copy_into (or loops) instead."""
+    found = [f"{p.relative_to(REPO)}:{hit}" for p in sorted(PKG.rglob("*.py"))
+             for hit in _array_slice_assignments(p.read_text())]
+    assert not found, found
+
+
+def test_slice_assignment_scan_can_fail():
+    src = ("import numba\n@numba.njit(cache=True)\ndef f(a, b):\n    a[:] = b\n"
+           "    a[1:] = 0.0\n    a[:2] = -np.inf\n    a[0] = b[0]\n\ndef g(a, b):\n"
+           "    a[:] = b\n")
+    assert _array_slice_assignments(src) == ["4: a[:] = b"]

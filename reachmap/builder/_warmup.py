@@ -44,10 +44,12 @@ _KERNEL = ("ik/_view.py", "_nsv_batch")  # the R_o family's batch kernel (module
 _KERNEL_M = ("ik/_pointat.py", "_epmc_batch")  # the R_m family's
 _KERNEL_S = ("model/kinematics.py", "_fk_batch")  # the forward sampling's
 
-COMPILE_SECONDS = {"sampling": 10.0, "manipulation": 32.0, "observation": 28.0}
+COMPILE_SECONDS = {"sampling": 3.0, "manipulation": 21.0, "observation": 26.0}
 """numba's compile time [s] of each kernel family on first use (a 2-core machine, nearly
-quiet, ``benchmarks/bench_compile.py --profile`` on the default build, 2026-12-21): the
-forward sampling's (FK, area ratios, arm clearance), the R_m solver's, the R_o solver's.
+quiet, 2026-12-21, after the kernels' slice assignments became ``copy_into``): the forward
+sampling's (FK, area ratios, arm clearance) and the R_m solver's in the build
+(``benchmarks/bench_compile.py --profile``), the R_o solver's alone
+(``python -m reachmap.builder._warmup`` with an empty cache, 25-30 s).
 The progress bar adds them to its weights when a family is not cached yet."""
 
 

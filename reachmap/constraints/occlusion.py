@@ -29,6 +29,7 @@ import math
 import numba
 import numpy as np
 
+from reachmap._arraycopy import copy_into
 from reachmap.constraints.nsv import _as_float_array, _as_rigid, _check_disc
 from reachmap.errors import InputError
 
@@ -311,7 +312,7 @@ def _sample_clearance(cam_pos: np.ndarray, point: np.ndarray, box_T: np.ndarray,
             c = _envelope_min(a, b, box_T[bx], g)
             if c < out:
                 out = c
-                grad[:] = g
+                copy_into(grad, g)
     return out
 
 
@@ -374,7 +375,7 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
         c = _envelope_min(la, lb, box_T[bx], g)
         if c < best:
             best = c
-            grad[:] = g
+            copy_into(grad, g)
             if best < floor:
                 return best
         for circle in range(2):
@@ -400,7 +401,7 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
                                      gs, g, d, la, lb)
             if v[k] < best:
                 best = v[k]
-                grad[:] = gs
+                copy_into(grad, gs)
                 if best < floor:
                     return best
             sa[top], sb[top] = k, min(k + m, n)
@@ -420,7 +421,7 @@ def _view_clearance(cam_pos: np.ndarray, xc: float, yc: float, r: float, box_T: 
                                        best, gs, g, d, la, lb)
             if v[mid] < best:
                 best = v[mid]
-                grad[:] = gs
+                copy_into(grad, gs)
                 if best < floor:
                     return best
             sa[top], sb[top] = ia, mid

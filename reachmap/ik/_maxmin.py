@@ -16,6 +16,7 @@ import math
 import numba as nb
 import numpy as np
 
+from reachmap._arraycopy import copy_into
 from reachmap.ik._common import _clamp
 
 # Quality at which a refinement that started infeasible stops: a margin beyond rounding
@@ -162,7 +163,7 @@ def _maxmin_propose(v, G, npc, hq, mu, q, lower, upper, vs, Gs, d, qt):
     for i in range(npc):
         if v[i] <= hq + omega:
             vs[m] = v[i]
-            Gs[m, :] = G[i, :]
+            copy_into(Gs[m], G[i])
             m += 1
     if _minmax_step(vs[:m], Gs[:m], mu, d) == -np.inf:
         return False

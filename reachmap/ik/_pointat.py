@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from reachmap._arraycopy import copy_into
 from reachmap.constraints.epmc import _epmc_margins
 from reachmap.errors import InputError
 from reachmap.ik._common import (
@@ -223,7 +224,7 @@ def _pointat_one(q0, ch, fr, target, dmin, dmax, max_iter, tol, lam, k_null, goa
         _clamp(qt, lower, upper)
         err2 = _pointat_residual(qt, t2, ch, fr, target, dmid, dhalf, oR, op, a2, pt2, e2, Rs)
         if err2 < err:
-            q[:] = qt
+            copy_into(q, qt)
             t = t2
             err = err2
             for r in range(3):
@@ -237,7 +238,7 @@ def _pointat_one(q0, ch, fr, target, dmin, dmax, max_iter, tol, lam, k_null, goa
                 break
             # restore the joint frames of the current iterate for the next Jacobian
             _pointat_residual(q, t, ch, fr, target, dmid, dhalf, oR, op, a, pt, e, Rs)
-    qout[:] = q
+    copy_into(qout, q)
     return dmid + dhalf * math.sin(t), err
 
 
@@ -360,8 +361,8 @@ def _cone_lm(q, x, lower, upper, lo3, hi3, ch, fr, target, max_iter, tol, lam):
         err2 = _cone_point(qt, xt[0], xt[1], xt[2], ch, fr, target, oR2, op2, R2, tip2, a2,
                            u2, v2, w2, pt2, e2)
         if err2 < err:
-            q[:] = qt
-            x[:] = xt
+            copy_into(q, qt)
+            copy_into(x, xt)
             err = err2
             mu = max(mu * 0.5, 1e-6)
             oR, oR2, op, op2, R, R2 = oR2, oR, op2, op, R2, R
@@ -426,7 +427,7 @@ def _pointcone_one(q0, ch, fr, target, dmin, dmax, th_max, inner, jl_inner, max_
     if err >= tol:
         lo3[0], hi3[0], hi3[1] = dmin, dmax, th_max
         err = _cone_lm(q, x, lower, upper, lo3, hi3, ch, fr, target, max_iter, tol, lam)
-    qout[:] = q
+    copy_into(qout, q)
     return err
 
 
@@ -469,7 +470,7 @@ def _pointat_refine(q, ch, fr, target, dmin, dmax, tol_rad, iters, good, sph):
         if hq >= good:
             break
         for k in range(nj):
-            qt[:] = q
+            copy_into(qt, q)
             hk = 1e-7
             if qt[k] + hk > upper[k]:
                 hk = -hk
@@ -488,10 +489,10 @@ def _pointat_refine(q, ch, fr, target, dmin, dmax, tol_rad, iters, good, sph):
             vt[3] = _arm_clear(oR, op, ch, sph, scale, gat) / scale
             ht = min(ht, vt[3])
             if ht > hq:
-                q[:] = qt
-                v[:] = vt
+                copy_into(q, qt)
+                copy_into(v, vt)
                 hq = ht
-                ga[:] = gat
+                copy_into(ga, gat)
                 mu = min(mu * 2.0, 1e3)
                 accepted = True
                 break
@@ -529,10 +530,10 @@ def _epmc_batch(first, step, kind, seeds, targets, aims, ch, fr, sph, st, qout, 
                 _pointcone_one(seeds[i, j], ch, fr, targets[i], st.dmin, st.dmax, st.th_max,
                                st.inner, st.jl_inner, st.max_iter, st.tol, st.lam, qtmp)
             else:
-                qtmp[:] = seeds[i, j]
+                copy_into(qtmp, seeds[i, j])
                 _pointat_refine(qtmp, ch, fr, targets[i], st.eps_min, st.eps_max, st.tol_rad,
                                 st.max_iter, _REFINE_GOOD, sph)
-            qout[i, j, :] = qtmp
+            copy_into(qout[i, j], qtmp)
             _pointat_verdict(qtmp, ch, fr, targets[i], st.eps_min, st.eps_max, st.tol_rad,
                              oR, op, R, p, av, ok[i], quality[i], aux[i], j)
 

@@ -11,6 +11,7 @@ import math
 import numba as nb
 import numpy as np
 
+from reachmap._arraycopy import copy_into
 from reachmap.errors import InputError
 from reachmap.ik._common import (
     _alloc,
@@ -115,7 +116,7 @@ def _pose_one(q0, ch, fr, Rt, pt, max_iter, tol, lam, qout):
                 s += J[r, k] * y[r]
             q[k] += s
         _clamp(q, lower, upper)
-    qout[:] = q
+    copy_into(qout, q)
     return ep, er, it
 
 
@@ -132,7 +133,7 @@ def _pose_batch(first, step, seeds, Rt, pt, ch, fr, max_iter, tol, lam, qout, ok
             if _empty_seed(seeds, i, j, qout, ok, quality, aux):
                 continue
             ep, er, _ = _pose_one(seeds[i, j], ch, fr, Rt[i], pt[i], max_iter, tol, lam, qtmp)
-            qout[i, j, :] = qtmp
+            copy_into(qout[i, j], qtmp)
             aux[i, j, 0] = ep
             aux[i, j, 1] = er
             if ep < tol and er < tol:

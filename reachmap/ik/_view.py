@@ -24,6 +24,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from reachmap._arraycopy import copy_into
 from reachmap.constraints.nsv import _area_ratio, _nsv_margins, _side_margin
 from reachmap.constraints.occlusion import _view_blocked, _view_clearance
 from reachmap.ik._common import (
@@ -313,12 +314,12 @@ def _view_refine(q, ch, fr, cam, xc, yc, r, delta, iters, good, oR, op, T, occ, 
                 vt[ia] = _arm_clear(oR, op, ch, sph, r, gat) / r
                 ht = min(ht, vt[ia])
             if ht > hq:
-                q[:] = qt
-                v[:] = vt
+                copy_into(q, qt)
+                copy_into(v, vt)
                 hq = ht
                 _jl_piece(q, lower, upper, gj)
-                gc[:] = gct
-                ga[:] = gat
+                copy_into(gc, gct)
+                copy_into(ga, gat)
                 mu = min(mu * 2.0, 1e3)
                 accepted = True
                 break
@@ -388,7 +389,7 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
             qual = min(cov / r, (ratio - delta) / delta, jl)
             if qual > best:
                 best = qual
-                cand_q[nc] = q
+                copy_into(cand_q[nc], q)
                 cand[nc, 0], cand[nc, 1], cand[nc, 2] = qual, cov, ratio
                 nc += 1
                 if best >= good:
@@ -399,7 +400,7 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
         # evaluation or the accepted trial), so joints are perturbed from the last one
         # down and each FK starts at the perturbed joint (the frames below it are q's)
         for k in range(nj - 1, -1, -1):
-            qt[:] = q
+            copy_into(qt, q)
             hk = 1e-6
             if qt[k] + hk > upper[k]:
                 hk = -hk
@@ -422,7 +423,7 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
             f2, c2, r2, j2 = _view_objective(qt, ch, fr, cam, xc, yc, r, delta, tau, oR, op,
                                              T, np.int64(0))
             if f2 > f:
-                q[:] = qt
+                copy_into(q, qt)
                 f, cov, ratio, jl = f2, c2, r2, j2
                 step = min(step * 1.5, 0.3)
                 improved = True
@@ -437,12 +438,12 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
         _camera_pose(cand_q[c], ch, fr, oR, op, T, np.int64(0))
         if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
             best, best_cov, best_ratio = cand[c, 0], cand[c, 1], cand[c, 2]
-            best_q[:] = cand_q[c]
+            copy_into(best_q, cand_q[c])
             found = True
             break
         if not hidden:
             hidden = True
-            hid_q[:] = cand_q[c]
+            copy_into(hid_q, cand_q[c])
     if refine_iters > 0 and not found and not hidden:
         # the feasible set at the map's border is a thin sliver where several margins are
         # active at once: a smoothed ascent stalls beside it, the max-min step does not
@@ -453,21 +454,21 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
             if qual > -np.inf:
                 if _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
                     hidden = True
-                    hid_q[:] = qr
+                    copy_into(hid_q, qr)
                 else:
                     best = qual
-                    best_q[:] = qr
+                    copy_into(best_q, qr)
                     best_cov = cov
                     best_ratio = ratio
                     found = True
         if not found and not hidden:
-            q[:] = qr
+            copy_into(q, qr)
     if hidden and not found:
         # at the border the body often hides the view: refine the best hidden one again
         # with the body's clearance of the view rays as one more margin (coarse, then all
         # samples: of 200 views 3 cm beside valid ones at four border cells of the default
         # robot, 88 were found when the second round used 64 samples, 159 with all 128)
-        best_q[:] = hid_q
+        copy_into(best_q, hid_q)
         ring = max(8, n_ring // 8)
         out[4] = 1.0 if occ_refine and refine_iters > 0 else 0.0
         while occ_refine and refine_iters > 0 and ring > 0:
@@ -478,13 +479,13 @@ def _view_one(q0, ch, fr, cam, xc, yc, r, delta, occ, sph, n_ring, max_iter, goo
             cov, ratio, qual = _view_quality(qr, ch, fr, cam, xc, yc, r, delta, oR, op, T)
             if qual < 0.0:
                 break
-            best_q[:] = qr
+            copy_into(best_q, qr)
             if not _view_blocked(T[:3, 3].copy(), xc, yc, r, box_T, box_half, n_ring):
                 best, best_cov, best_ratio = qual, cov, ratio
                 found = True
                 break
             ring = n_ring if ring < n_ring else 0
-    qout[:] = best_q if found else q
+    copy_into(qout, best_q if found else q)
     out[0] = best if found else -np.inf
     out[1] = best_cov if found else cov
     out[2] = best_ratio if found else ratio
@@ -518,7 +519,7 @@ def _nsv_batch(first, step, kind, seeds, discs, ch, fr, cam, occ, sph, st, qout,
                           occ_left > 0, qtmp, out)
                 if out[4] > 0.5:
                     occ_left -= 1
-                qout[i, j, :] = qtmp
+                copy_into(qout[i, j], qtmp)
                 aux[i, j, 0] = out[1]
                 aux[i, j, 1] = out[2]
                 if out[3] > 0.5:
@@ -558,7 +559,7 @@ def _nsv_batch(first, step, kind, seeds, discs, ch, fr, cam, occ, sph, st, qout,
                     if qual == -np.inf or ring == 0 or ring >= st.n_ring:
                         break
                     ring = st.n_ring
-                qout[i, j, :] = q
+                copy_into(qout[i, j], q)
                 aux[i, j, 0] = cov
                 aux[i, j, 1] = ratio
 

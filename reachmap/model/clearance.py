@@ -28,6 +28,8 @@ import numba as nb
 import numpy as np
 import pinocchio as pin
 
+from reachmap._arraycopy import copy_into
+
 
 @dataclass(frozen=True)
 class ArmSpheres:
@@ -207,8 +209,8 @@ def _arm_clearance(oR, op, axis, jtype, parent, sj, sc, sr, smask, group, grp_ce
                 if d < best:
                     best = d
                     bs = s
-                    bc[:] = c
-                    bn[:] = n
+                    copy_into(bc, c)
+                    copy_into(bn, n)
             for i in range(3):  # the group's centre again, for the next box
                 c[i] = (op[j, i] + oR[j, i, 0] * grp_cen[gi, 0] + oR[j, i, 1] * grp_cen[gi, 1]
                         + oR[j, i, 2] * grp_cen[gi, 2])

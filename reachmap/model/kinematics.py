@@ -280,9 +280,11 @@ def _fk_batch(first, step, Q, parent, rot, pos, axis, jtype, base_rot, base_pos,
         op = np.empty((nj, 3))
         _fk(Q[s], parent, rot, pos, axis, jtype, base_rot, base_pos, oR, op)
         R, p = _frame_pose(oR, op, base_rot, base_pos, fj, fR, fp)
-        outT[s, :3, :3] = R
-        outT[s, :3, 3] = p
-        outT[s, 3, :3] = 0.0
+        for i in range(3):  # (loops: no slice assignment, see reachmap._arraycopy)
+            for k in range(3):
+                outT[s, i, k] = R[i, k]
+            outT[s, i, 3] = p[i]
+            outT[s, 3, i] = 0.0
         outT[s, 3, 3] = 1.0
 
 
