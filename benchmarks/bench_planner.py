@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from reachmap.planning import CapmPlanner, MPOIModel  # noqa: E402
-from reachmap.planning.expectation import _p_kernel  # noqa: E402
+from reachmap.planning.expectation import p_batch  # noqa: E402
 from reachmap.planning.regions import MapRegions, Regions  # noqa: E402
 from reachmap.planning.study import (  # noqa: E402
     StudyConfig,
@@ -49,7 +49,7 @@ def lookups_per_second(regions: Regions, threads: int, repeats: int = 7) -> floa
     old = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        kern = _p_kernel.parallel
+        kern = p_batch
         kern(spec, poses[:16], 0.0, 0.0, nodes)
         rates = []
         for _ in range(repeats):

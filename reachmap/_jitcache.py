@@ -10,8 +10,7 @@ every kernel is compiled again.
 
 The kernel modules are found, not listed (:func:`kernel_modules`): every module with a
 numba decorator that caches, every module that builds cached dispatchers by calling numba
-(a decorator factory such as ``planning/_jit.py``'s ``twin``) and every module decorated by
-such a factory. The cache
+(a decorator factory) and every module decorated by such a factory. The cache
 folders are the ones numba writes to (:mod:`numba.core.caching`'s locators): the folder of
 ``NUMBA_CACHE_DIR`` when it is set, otherwise the ``__pycache__`` beside the module and,
 used by numba when that one is not writable, the user-wide cache folder.
@@ -48,8 +47,8 @@ def kernel_modules(pkg_dir: Path) -> tuple[str, ...]:
 
     * a module with a caching numba decorator at the start of a line (njit, nb.jit,
       numba.vectorize ... with the argument cache=True);
-    * a module that calls one on a function: a decorator factory, such as
-      :func:`reachmap.planning._jit.twin`, which decides how the kernels compile;
+    * a module that calls one on a function: a decorator factory, which decides how the
+      kernels compile (reachmap has none now; the planner's ``twin`` was one);
     * a module with a decorator named after a top-level function or class of such a
       factory module (``@twin(256)``).
 

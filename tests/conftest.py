@@ -10,12 +10,8 @@ a module's expensive fixture (a build, a cluster) is made once and a module's ta
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 @pytest.fixture(scope="session")

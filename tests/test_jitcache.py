@@ -92,7 +92,8 @@ def test_the_fake_package_has_the_kernel_modules_it_was_given(tmp_path):
     assert _jitcache.kernel_modules(_fake_package(tmp_path)) == tuple(sorted(NAMES))
 
 
-def test_caches_of_changed_kernels_are_removed(tmp_path):
+def test_caches_of_changed_kernels_are_removed(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)  # the caches beside the modules
     pkg = _fake_package(tmp_path)
     assert _jitcache.refresh(pkg)  # no stamp yet: unknown sources
     assert _numba_files(pkg) == []
@@ -106,7 +107,8 @@ def test_caches_of_changed_kernels_are_removed(tmp_path):
     assert _numba_files(pkg) == []
 
 
-def test_a_new_kernel_module_invalidates_the_caches(tmp_path):
+def test_a_new_kernel_module_invalidates_the_caches(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     pkg = _fake_package(tmp_path)
     _jitcache.refresh(pkg)
     (pkg / "ik" / "__pycache__" / "_view.k-1.py311.nbi").write_bytes(b"index")

@@ -74,7 +74,7 @@ def test_dependencies_point_one_way(layer):
             parts = mod.split(".")
             if parts[0] != "reachmap" or len(parts) < 2 or mod == "reachmap":
                 continue
-            assert parts[1] in allowed | {"_jitcache", "_threads", "_arraycopy"}, (
+            assert parts[1] in allowed | {"_jitcache", "_threads", "_arraycopy", "_rows"}, (
                 f"{path.relative_to(REPO)} imports {mod}")
 
 

@@ -139,22 +139,30 @@ def test_sampler_matches_the_model_distribution() -> None:
     assert stats.kstest((ang + np.pi) / (2 * np.pi), "uniform").pvalue > 0.001
 
 
-def test_serial_and_parallel_p_kernels_are_identical(smap: MapRegions) -> None:
-    """The reference evaluator is one function compiled twice; both give the same bits."""
-    from reachmap.planning.expectation import _p_kernel
+def test_p_batch_on_one_and_two_threads_is_identical(smap: MapRegions) -> None:
+    """The reference evaluator gives the same bits on 1 and 2 threads (rows in pieces), and
+    a small batch (one thread) the same bits as its rows in a large one."""
+    import numba
+
+    from reachmap.planning.expectation import p_batch
 
     rng = np.random.default_rng(5)
     poses = np.ascontiguousarray(np.column_stack([rng.uniform(-1, 1, (700, 2)),
                                                   rng.uniform(-3, 3, 700)]))
+    old = numba.get_num_threads()
     for spec in (smap.rm_spec(), geo.ring_spec(0.25, 0.55)):
         for model in (MPOIModel(), MPOIModel(truncation="none", sigma2=0.04)):
             u = model.nodes(0.25)
-            par = _p_kernel.parallel(spec, poses, 0.1, -0.2, u)
-            ser = _p_kernel.serial(spec, poses, 0.1, -0.2, u)
-            assert np.array_equal(par, ser)
-            # the public evaluator takes the serial one for a small batch
+            try:
+                numba.set_num_threads(1)
+                one = p_batch(spec, poses, 0.1, -0.2, u)
+                numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+                two = p_batch(spec, poses, 0.1, -0.2, u)
+            finally:
+                numba.set_num_threads(old)
+            assert np.array_equal(one, two) and 0.0 < one.mean() < 1.0
             small = probability_reference(spec, poses[:5], [0.1, -0.2, 0.25], model)
-            assert np.array_equal(small, ser[:5])
+            assert np.array_equal(small, one[:5])
 
 
 def test_map_convolver_is_scipy_fftconvolve_bit_for_bit(smap: MapRegions) -> None:

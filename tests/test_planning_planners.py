@@ -303,9 +303,25 @@ def test_annulus_two_leg_matches_brute_force() -> None:
             pytest.approx(v, abs=1e-9)
 
 
-@pytest.mark.slow  # compiles the parallel variants (minutes on a cold numba cache)
-def test_serial_and_parallel_kernels_give_identical_results(synth_map: ReachMap) -> None:
-    """Each batch kernel is one function compiled twice; both give the same bits."""
+def _on_threads(n: int, fn, *args):
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    try:
+        return fn(*args)
+    finally:
+        numba.set_num_threads(old)
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_batch_kernels_give_the_same_bits_on_one_and_two_threads(synth_map: ReachMap) -> None:
+    """Each batch kernel runs its rows in pieces on threads (reachmap._rows.run_rows): the
+    results do not depend on the thread count, and a batch's rows equal those of a batch of
+    one start (run in this thread alone)."""
     from reachmap.planning import _search as ks
 
     reg = MapRegions(synth_map)
@@ -320,30 +336,31 @@ def test_serial_and_parallel_kernels_give_identical_results(synth_map: ReachMap)
         end = np.array([1.7, -0.4, 0.3])
         for forced in (False, True):
             args = (starts, end, 0.1, -0.05, forced, spec, rlo, rhi, 1, 2.0, 360, forced)
-            par, ser = ks._fast_batch.parallel(*args), ks._fast_batch.serial(*args)
-            assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
+            one = _on_threads(1, ks.fast_two_leg_batch, *args)
+            assert _same(one, _on_threads(2, ks.fast_two_leg_batch, *args))
+            assert one[3].any()
+            single = ks.fast_two_leg_batch(starts[7:8], *args[1:])
+            assert _same([o[7:8] for o in one], single)
             for power, beta in ((1, 0.0), (2, 0.4)):
                 args = (starts[:40], end, 0.1, -0.05, forced, not forced, spec, pb, enc, yaws,
                         True, 0.01, rmin, rmax, power, beta, 2.0, 1e-3, forced)
-                par = ks._two_leg_kernel.parallel(*args)
-                ser = ks._two_leg_kernel.serial(*args)
-                assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
-    pts = np.ascontiguousarray(rng.uniform(-1, 1, (500, 2)))
-    pv = rng.uniform(0, 1, 500)
+                one = _on_threads(1, ks.two_leg_batch, *args)
+                assert _same(one, _on_threads(2, ks.two_leg_batch, *args))
+                assert np.isfinite(one[0]).any()
+    pts = np.ascontiguousarray(rng.uniform(-1, 1, (6000, 2)))  # > 2 pieces of rows
+    pv = rng.uniform(0, 1, 6000)
     x0, xm = np.array([-1.5, 0.3, 0.4]), np.array([1.6, -0.2, -1.0])
     for use_p, power, beta, fr in ((True, 1, 0.0, -1.0), (False, 2, 0.5, 0.3)):
         args = (pts, pv, yaws, 0.05, 0.1, x0, xm, use_p, power, beta, 2.0, rmin, rmax,
                 use_p, 0.0, 0.0, fr)
-        par = ks._lower_bounds_kernel.parallel(*args)
-        ser = ks._lower_bounds_kernel.serial(*args)
-        assert all(np.array_equal(a, b) for a, b in zip(par, ser, strict=True))
-        c0, cu = (np.ascontiguousarray(v.ravel()) for v in ser[1:])
+        one = _on_threads(1, ks.lower_bounds, *args)
+        assert _same(one, _on_threads(2, ks.lower_bounds, *args))
+        c0, cu = (np.ascontiguousarray(v.ravel()) for v in one[1:])
         idx = rng.permutation(len(c0))[:3000].astype(np.int64)
-        args = (idx, pts, pv, yaws, c0, cu, 0.05, 0.1, xm, use_p, beta, 2.0, rmin, rmax, 1.0)
-        assert np.array_equal(ks._tlb_kernel.parallel(*args), ks._tlb_kernel.serial(*args))
-    for kern in (ks._fast_batch, ks._two_leg_kernel, ks._lower_bounds_kernel, ks._tlb_kernel):
-        assert kern.pick(kern.min_parallel) is kern.parallel
-        assert kern.pick(kern.min_parallel - 1) is kern.serial
+        args = (idx, pts, pv, yaws, c0, cu, 0.05, 0.1, xm, use_p, beta, 2.0, rmin, rmax, True)
+        t1 = _on_threads(1, ks.tight_lower_bounds, *args)
+        assert np.array_equal(t1, _on_threads(2, ks.tight_lower_bounds, *args))
+        assert np.isfinite(t1).any()
 
 
 def test_refinement_points_are_those_of_the_full_test() -> None:

@@ -63,12 +63,10 @@ def _fake_stale_caches(cache_root: Path) -> list[Path]:
 @pytest.mark.subprocess
 @pytest.mark.parametrize("modules", ["reachmap", "reachmap.cli", "reachmap.cli,reachmap.errors"])
 def test_import_changes_no_environment_and_loads_no_library(modules, tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     stale = _fake_stale_caches(tmp_path / "cache")
     d = _probe(modules, env)
     assert d["after"] == d["before"]
-    assert "OMP_WAIT_POLICY" not in d["after"]
     loaded = [m for m in d["modules"] if m.split(".")[0] in HEAVY_MODULES]
     assert loaded == []
     assert not any(any(h in lib for h in HEAVY_LIBS) for lib in d["libs"]), d["libs"]
@@ -77,41 +75,26 @@ def test_import_changes_no_environment_and_loads_no_library(modules, tmp_path):
 
 @pytest.mark.subprocess
 def test_the_probe_sees_what_configure_does(tmp_path):
-    """The same probe after configure(): the variable is set, TBB is loaded and the stale
-    caches are gone, so the checks above can fail."""
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    """The same probe after configure(): the stale caches are gone (so the check above
+    can fail), and still no environment variable is set and no threading library loaded."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     stale = _fake_stale_caches(tmp_path / "cache")
-    code = ("import json, os, sys; from reachmap.runtime import configure; s = configure(); "
-            "t = configure(); print(json.dumps([s.cache_cleared, s.tbb_loaded, "
-            "os.environ.get('OMP_WAIT_POLICY'), s is t, open('/proc/self/maps').read()]))")
+    code = ("import json, os; before = dict(os.environ); from reachmap.runtime import "
+            "configure; s = configure(); t = configure(); print(json.dumps([s.cache_cleared, "
+            "s is t, dict(os.environ) == before, open('/proc/self/maps').read()]))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=120, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    cleared, tbb, policy, same, maps = json.loads(r.stdout)
-    assert cleared is True and policy == "PASSIVE" and same is True
+    cleared, same, env_same, maps = json.loads(r.stdout)
+    assert cleared is True and same is True and env_same is True
     assert not any(f.exists() for f in stale)
-    from reachmap import _threads
-
-    if _threads.preload_tbb():  # the tbb wheel is installed here
-        assert tbb is True and "libtbb" in maps
-
-
-@pytest.mark.subprocess
-def test_configure_keeps_a_set_wait_policy():
-    env = {**os.environ, "OMP_WAIT_POLICY": "ACTIVE"}
-    code = "from reachmap.runtime import configure; print(configure().omp_wait_policy)"
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=120, env=env)
-    assert r.returncode == 0 and r.stdout.strip() == "ACTIVE"
+    assert not any(lib in maps for lib in ("libtbb", "libgomp", "libiomp"))
 
 
 def test_configure_is_idempotent():
     from reachmap.runtime import configure
 
-    a = configure()
-    b = configure()
-    assert a is b and a.omp_wait_policy == os.environ["OMP_WAIT_POLICY"]
+    assert configure() is configure()
 
 
 def test_configure_with_current_caches_removes_nothing(tmp_path):

@@ -27,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from reachmap._arraycopy import copy_into
+from reachmap._rows import run_rows
 from reachmap.constraints.epmc import _epmc_margins
 from reachmap.errors import InputError
 from reachmap.ik._common import (
@@ -46,7 +47,7 @@ from reachmap.ik._common import (
 )
 from reachmap.ik._maxmin import _REFINE_GOOD, _maxmin_mu0, _maxmin_propose, _maxmin_scratch
 from reachmap.ik._results import PointAtResult
-from reachmap.model.kinematics import _mv3, _point_jacobian, run_rows
+from reachmap.model.kinematics import _mv3, _point_jacobian
 from reachmap.model.robot import RobotModel
 from reachmap.runtime import configure
 

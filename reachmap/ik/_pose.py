@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 
 from reachmap._arraycopy import copy_into
+from reachmap._rows import run_rows
 from reachmap.errors import InputError
 from reachmap.ik._common import (
     _alloc,
@@ -25,7 +26,7 @@ from reachmap.ik._common import (
     _seeds,
 )
 from reachmap.ik._results import PoseResult
-from reachmap.model.kinematics import _point_jacobian, run_rows
+from reachmap.model.kinematics import _point_jacobian
 from reachmap.model.robot import RobotModel
 from reachmap.runtime import configure
 

@@ -25,6 +25,7 @@ import numba as nb
 import numpy as np
 
 from reachmap._arraycopy import copy_into
+from reachmap._rows import run_rows
 from reachmap.constraints.nsv import _area_ratio, _nsv_margins, _side_margin
 from reachmap.constraints.occlusion import _view_blocked, _view_clearance
 from reachmap.ik._common import (
@@ -44,7 +45,7 @@ from reachmap.ik._common import (
 )
 from reachmap.ik._maxmin import _REFINE_GOOD, _maxmin_mu0, _maxmin_propose, _maxmin_scratch
 from reachmap.ik._results import ViewResult
-from reachmap.model.kinematics import _mv3, run_rows
+from reachmap.model.kinematics import _mv3
 from reachmap.model.robot import RobotModel
 from reachmap.runtime import configure
 

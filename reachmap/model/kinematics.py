@@ -13,15 +13,13 @@ constant transform B <- root.
 
 from __future__ import annotations
 
-import itertools
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 import pinocchio as pin
 
+from reachmap._rows import run_rows  # noqa: F401 - re-exported (the batch kernels' driver)
 from reachmap.errors import FrameNotFound, InputError, RobotModelError
 from reachmap.runtime import configure
 
@@ -286,64 +284,6 @@ def _fk_batch(first, step, Q, parent, rot, pos, axis, jtype, base_rot, base_pos,
             outT[s, i, 3] = p[i]
             outT[s, 3, i] = 0.0
         outT[s, 3, 3] = 1.0
-
-
-# a batch is cut into this many interleaved pieces per thread (piece p: rows p, p + P,
-# p + 2 P, ... of P pieces), which the threads take in turn: a row's cost may vary by
-# orders of magnitude (an IK target) and neighbouring rows cost alike, so every piece is
-# a sample of the whole batch, and the few calls keep the per-call cost of the kernel's
-# arguments small; the results do not depend on the schedule (each row writes only its
-# own outputs)
-_PIECES_PER_THREAD = 4
-_POOL: ThreadPoolExecutor | None = None
-_POOL_LOCK = threading.Lock()
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """The threads that run batch kernels beside the calling one (made once)."""
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None or _POOL._max_workers < workers:
-            _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="reachmap-ik")
-        return _POOL
-
-
-def run_rows(kernel, args: tuple, n: int, min_rows: int = 1) -> None:
-    """Run ``kernel(first, step, *args)`` over the rows [0, n) on numba's thread count.
-
-    ``kernel`` is serial, releases the GIL (``nogil``) and does the rows first, first +
-    step, ... < n, so Python threads run it in parallel: the batch is cut into
-    interleaved pieces (at most ``_PIECES_PER_THREAD`` per thread, each of at least
-    ``min_rows`` rows) that the threads (this one included) take in turn until none is
-    left. A kernel compiled this way is one plain function: no parallel variant (a
-    ``prange`` kernel compiles the whole solver twice, its loop body and its launcher).
-    """
-    nt = max(1, min(nb.get_num_threads(), n))
-    pieces = max(1, min(nt * _PIECES_PER_THREAD, n // max(1, min_rows)))
-    if nt == 1 or pieces == 1:
-        kernel(0, 1, *args)
-        return
-    nxt = itertools.count()  # next() is atomic under the GIL
-
-    def work() -> None:
-        while True:
-            p = next(nxt)
-            if p >= pieces:
-                return
-            kernel(p, pieces, *args)
-
-    futures = [_pool(nt - 1).submit(work) for _ in range(nt - 1)]
-    try:
-        work()
-    except BaseException:  # Ctrl-C (or an error) here: let the threads end, keep this one
-        for f in futures:
-            try:
-                f.result()
-            except Exception:  # noqa: BLE001, S110 - a consequence of the interrupt
-                pass
-        raise
-    for f in futures:
-        f.result()
 
 
 def chain_args(chain: Chain) -> tuple:

@@ -18,10 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from reachmap._rows import run_rows
 from reachmap.planning._geometry import _member_pose
-from reachmap.planning._jit import twin
 from reachmap.planning.energy import _cost, _dist
 
 
@@ -314,20 +314,18 @@ def _fast_one(sx: float, sy: float, sa: float, end: np.ndarray, tx: float, ty: f
     return bv, bf, bx, by, ba, found
 
 
-@twin(256)
-def _fast_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-                spec: tuple, rlo: float, rhi: float, power: int, gamma: float, n_yaw: int,
-                yaw_from_start: bool
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Batch loop of :func:`fast_two_leg_batch` (one :func:`_fast_one` per start)."""
+@njit(cache=True, nogil=True)
+def _fast_rows(first: int, step: int, starts: np.ndarray, end: np.ndarray, tx: float,
+               ty: float, forced: bool, spec: tuple, rlo: float, rhi: float, power: int,
+               gamma: float, n_yaw: int, yaw_from_start: bool, vals: np.ndarray,
+               firsts: np.ndarray, poses: np.ndarray, found: np.ndarray) -> None:
+    """Batch loop of :func:`fast_two_leg_batch` (one :func:`_fast_one` per start), rows
+    first, first + step, ... (:func:`reachmap._rows.run_rows`); writes vals, firsts (m,),
+    poses (m, 3), found (m,)."""
     m = starts.shape[0]
-    vals = np.empty(m)
-    firsts = np.empty(m)
-    poses = np.empty((m, 3))
-    found = np.zeros(m, dtype=np.bool_)
     de = math.sqrt((end[0] - tx) ** 2 + (end[1] - ty) ** 2)
     end_free = rlo <= de <= rhi
-    for k in prange(m):
+    for k in range(first, m, step):
         v, f, x, y, a, ok = _fast_one(starts[k, 0], starts[k, 1], starts[k, 2], end, tx, ty,
                                       forced, spec, rlo, rhi, power, gamma, n_yaw,
                                       yaw_from_start, end_free)
@@ -337,7 +335,6 @@ def _fast_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, force
         poses[k, 1] = y
         poses[k, 2] = a
         found[k] = ok
-    return vals, firsts, poses, found
 
 
 def fast_two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float,
@@ -352,9 +349,11 @@ def fast_two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float
     Returns values (m,), first-leg costs (m,), poses (m, 3) and found (m,) (False: no yaw
     found, value +inf).
     """
-    kern = _fast_batch.pick(len(starts))
-    return kern(starts, end, tx, ty, forced, spec, rlo, rhi, power, gamma, n_yaw,
-                yaw_from_start)
+    m = len(starts)
+    out = (np.empty(m), np.empty(m), np.empty((m, 3)), np.zeros(m, dtype=np.bool_))
+    run_rows(_fast_rows, (starts, end, tx, ty, forced, spec, rlo, rhi, power, gamma, n_yaw,
+                          yaw_from_start, *out), m, min_rows=128)
+    return out
 
 
 @njit(cache=True, inline="always")
@@ -466,18 +465,17 @@ def _best_two_leg(sx: float, sy: float, sa: float, ex: float, ey: float, ea: flo
     return bv, bf, bx, by, ba
 
 
-@twin(8)
-def _two_leg_kernel(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
-                    include_start: bool, spec: tuple, pb: np.ndarray, enc: np.ndarray,
-                    yaws: np.ndarray, add_start_yaw: bool, hs: float, rmin: float,
-                    rmax: float, power: int, beta: float, gamma: float, tol: float,
-                    exact_ties: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Batch loop of :func:`two_leg_batch` (one :func:`_best_two_leg` per start)."""
+@njit(cache=True, nogil=True)
+def _two_leg_rows(first: int, step: int, starts: np.ndarray, end: np.ndarray, tx: float,
+                  ty: float, forced: bool, include_start: bool, spec: tuple, pb: np.ndarray,
+                  enc: np.ndarray, yaws: np.ndarray, add_start_yaw: bool, hs: float,
+                  rmin: float, rmax: float, power: int, beta: float, gamma: float,
+                  tol: float, exact_ties: bool, vals: np.ndarray, firsts: np.ndarray,
+                  poses: np.ndarray) -> None:
+    """Batch loop of :func:`two_leg_batch` (one :func:`_best_two_leg` per start), rows
+    first, first + step, ...; writes vals, firsts (m,), poses (m, 3)."""
     m = starts.shape[0]
-    vals = np.empty(m)
-    firsts = np.empty(m)
-    poses = np.empty((m, 3))
-    for k in prange(m):
+    for k in range(first, m, step):
         v, f, x, y, a = _best_two_leg(starts[k, 0], starts[k, 1], starts[k, 2], end[0],
                                       end[1], end[2], tx, ty, forced, include_start, spec,
                                       pb, enc, yaws, add_start_yaw, hs, rmin, rmax, power,
@@ -487,7 +485,6 @@ def _two_leg_kernel(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, f
         poses[k, 0] = x
         poses[k, 1] = y
         poses[k, 2] = a
-    return vals, firsts, poses
 
 
 def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, forced: bool,
@@ -496,9 +493,12 @@ def two_leg_batch(starts: np.ndarray, end: np.ndarray, tx: float, ty: float, for
                   power: int, beta: float, gamma: float, tol: float, exact_ties: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best two-leg value (m,), its first-leg cost (m,) and pose (m, 3) for each start (m, 3)."""
-    kern = _two_leg_kernel.pick(len(starts))
-    return kern(starts, end, tx, ty, forced, include_start, spec, pb, enc, yaws,
-                add_start_yaw, hs, rmin, rmax, power, beta, gamma, tol, exact_ties)
+    m = len(starts)
+    out = (np.empty(m), np.empty(m), np.empty((m, 3)))
+    run_rows(_two_leg_rows, (starts, end, tx, ty, forced, include_start, spec, pb, enc, yaws,
+                             add_start_yaw, hs, rmin, rmax, power, beta, gamma, tol,
+                             exact_ties, *out), m, min_rows=4)
+    return out
 
 
 @njit(cache=True)
@@ -591,13 +591,14 @@ def _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin, rmax, end_free):
     return np.cos(yaws), np.sin(yaws), r0, rm, rl, end_move, dlm
 
 
-@twin(65536)
-def _lower_bounds_kernel(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float,
-                         ty: float, x0: np.ndarray, xm: np.ndarray, use_p: bool, power: int,
-                         beta: float, gamma: float, rmin: float, rmax: float, end_free: bool,
-                         fx: float, fy: float, fr: float
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Lower bound of the objective for each k1 candidate (point i in B, yaw j).
+@njit(cache=True, nogil=True)
+def _lower_bounds_rows(first: int, step: int, pts: np.ndarray, pvals: np.ndarray,
+                       yaws: np.ndarray, tx: float, ty: float, x0: np.ndarray, xm: np.ndarray,
+                       use_p: bool, power: int, beta: float, gamma: float, rmin: float,
+                       rmax: float, end_free: bool, fx: float, fy: float, fr: float,
+                       lb: np.ndarray, c0: np.ndarray, cu: np.ndarray) -> None:
+    """Lower bound of the objective for each k1 candidate (point i in B, yaw j), for the
+    points i = first, first + step, ... (:func:`reachmap._rows.run_rows`).
 
     The candidate is X1 = T - R(yaw_j) pts[i] with p = pvals[i]. Objective: ``c0 + c_l``
     (``use_p`` False, Alg. b) or ``c0 + p c_u + (1 - p) c_l`` (eq. 13, Alg. c) where
@@ -605,20 +606,14 @@ def _lower_bounds_kernel(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, t
     annulus [rmin, rmax] around T that contains every R_m(T) body position. Candidates
     farther than ``fr`` from (fx, fy) get +inf when ``fr > 0``.
 
-    Returns:
-        lb, c0, cu, each of shape (n, k).
+    Writes lb, c0, cu, each of shape (n, k).
     """
     n = pts.shape[0]
-    k = yaws.shape[0]
-    lb = np.empty((n, k))
-    c0 = np.empty((n, k))
-    cu = np.empty((n, k))
     cy, sy, r0, rm, rl, end_move, dlm = _lower_bounds_setup(yaws, x0, xm, beta, tx, ty, rmin,
                                                             rmax, end_free)
-    for i in prange(n):
+    for i in range(first, n, step):
         _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
                           end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu)
-    return lb, c0, cu
 
 
 def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float, ty: float,
@@ -626,10 +621,13 @@ def lower_bounds(pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, tx: float
                  gamma: float, rmin: float, rmax: float, end_free: bool, fx: float,
                  fy: float, fr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower bounds of the objective for every (point, yaw) k1 candidate; see
-    :func:`_lower_bounds_kernel`. Returns lb, c0, cu of shape (n, k)."""
-    kern = _lower_bounds_kernel.pick(len(pts) * len(yaws))
-    return kern(pts, pvals, yaws, tx, ty, x0, xm, use_p, power, beta, gamma, rmin, rmax,
-                end_free, fx, fy, fr)
+    :func:`_lower_bounds_rows`. Returns lb, c0, cu of shape (n, k)."""
+    n, k = len(pts), len(yaws)
+    out = (np.empty((n, k)), np.empty((n, k)), np.empty((n, k)))
+    run_rows(_lower_bounds_rows, (pts, pvals, yaws, tx, ty, x0, xm, use_p, power, beta, gamma,
+                                  rmin, rmax, end_free, fx, fy, fr, *out), n,
+             min_rows=max(1, 32768 // max(1, k)))
+    return out
 
 
 @njit(cache=True)
@@ -665,17 +663,16 @@ def _tlb_one(f: int, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray, c0: n
     return c0[f] + vl
 
 
-@twin(1024)
-def _tlb_kernel(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray, yaws: np.ndarray,
-                c0: np.ndarray, cu: np.ndarray, tx: float, ty: float, xm: np.ndarray,
-                use_p: bool, beta: float, gamma: float, rmin: float, rmax: float,
-                end_move: float) -> np.ndarray:
-    """Batch loop of :func:`tight_lower_bounds` (one :func:`_tlb_one` per index)."""
-    out = np.empty(idx.shape[0])
-    for q in prange(idx.shape[0]):
+@njit(cache=True, nogil=True)
+def _tlb_rows(first: int, step: int, idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
+              yaws: np.ndarray, c0: np.ndarray, cu: np.ndarray, tx: float, ty: float,
+              xm: np.ndarray, use_p: bool, beta: float, gamma: float, rmin: float,
+              rmax: float, end_move: float, out: np.ndarray) -> None:
+    """Batch loop of :func:`tight_lower_bounds` (one :func:`_tlb_one` per index), rows
+    first, first + step, ...; writes out (len(idx),)."""
+    for q in range(first, idx.shape[0], step):
         out[q] = _tlb_one(idx[q], pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma,
                           rmin, rmax, end_move)
-    return out
 
 
 def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
@@ -686,9 +683,10 @@ def tight_lower_bounds(idx: np.ndarray, pts: np.ndarray, pvals: np.ndarray,
 
     ``idx`` are flat (point, yaw) indices into the arrays of :func:`lower_bounds`.
     """
-    kern = _tlb_kernel.pick(len(idx))
-    return kern(idx, pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma, rmin, rmax,
-                0.0 if end_free else 1.0)
+    out = np.empty(len(idx))
+    run_rows(_tlb_rows, (idx, pts, pvals, yaws, c0, cu, tx, ty, xm, use_p, beta, gamma, rmin,
+                         rmax, 0.0 if end_free else 1.0, out), len(idx), min_rows=512)
+    return out
 
 
 @njit(cache=True)

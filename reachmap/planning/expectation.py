@@ -15,7 +15,8 @@ Evaluators
 * Reference (any body pose, any region): an equal-weight deterministic quadrature of the
   MPOI distribution, a Vogel (golden-angle) spiral mapped through the exact inverse radial
   CDF: ``s_k = F^-1((k + 1/2) / n)``, ``theta_k = k * 2.39996...``. ``p`` is the fraction
-  of nodes whose ``X_w + u_k`` is in R_m; the numba kernel runs ``prange`` over the poses.
+  of nodes whose ``X_w + u_k`` is in R_m; the numba kernel runs over the poses on numba's
+  thread count (:func:`p_batch`).
   With the default 4096 nodes its error against the exact value is below 0.003 for the
   truncated model and 0.0045 for the untruncated one (measured maxima 0.0024 and 0.0031 on
   ring regions against :func:`ring_probability_exact` over 2000 random configurations;
@@ -38,10 +39,10 @@ from functools import cache
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from reachmap._rows import run_rows
 from reachmap.errors import ConfigError, InputError
-from reachmap.planning._jit import twin
 from reachmap.runtime import configure
 
 TRUNCATIONS = ("troi", "none")
@@ -171,18 +172,22 @@ def _p_one(spec: tuple, px: float, py: float, pyaw: float, tx: float, ty: float,
     return cnt / m
 
 
-@twin(16)
-def _p_kernel(spec: tuple, poses: np.ndarray, tx: float, ty: float,
-              nodes: np.ndarray) -> np.ndarray:
-    """p for each pose (n, 3): fraction of the nodes u_k (m, 2) with the pose in R_m(T+u_k).
-
-    Compiled twice (:mod:`reachmap.planning._jit`): ``_p_kernel.parallel`` and
-    ``_p_kernel.serial`` (small batches); the same numbers either way.
-    """
-    n = poses.shape[0]
-    out = np.empty(n)
-    for k in prange(n):
+@njit(cache=True, nogil=True)
+def _p_rows(first: int, step: int, spec: tuple, poses: np.ndarray, tx: float, ty: float,
+            nodes: np.ndarray, out: np.ndarray) -> None:
+    """p for the poses k = first, first + step, ... of poses (n, 3): fraction of the nodes
+    u_k (m, 2) with the pose in R_m(T+u_k); writes out (n,)."""
+    for k in range(first, poses.shape[0], step):
         out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
+
+
+def p_batch(spec: tuple, poses: np.ndarray, tx: float, ty: float,
+            nodes: np.ndarray) -> np.ndarray:
+    """p for each pose (n, 3) [m, m, rad] (checked, C-contiguous float64) of the TROI
+    centre (tx, ty) [m] and the nodes u_k (m, 2) [m], on numba's thread count
+    (:func:`reachmap._rows.run_rows`); returns (n,)."""
+    out = np.empty(poses.shape[0])
+    run_rows(_p_rows, (spec, poses, tx, ty, nodes, out), poses.shape[0], min_rows=8)
     return out
 
 
@@ -226,7 +231,7 @@ def probability_reference(spec: tuple, body_poses: np.ndarray, troi: np.ndarray,
     p = check_poses(body_poses)
     tx, ty, r = check_troi(troi)
     u = model.nodes(r) if nodes is None else np.ascontiguousarray(nodes, dtype=np.float64)
-    return _p_kernel.pick(len(p))(spec, p, tx, ty, u)
+    return p_batch(spec, p, tx, ty, u)
 
 
 # ----------------------------------------------------------------------------- rings
