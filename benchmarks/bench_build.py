@@ -36,9 +36,8 @@ def main() -> None:
         m = build_maps(robot, src.urdf_text, src.toml_text, src.sha256, cfg)
         dt = time.perf_counter() - t0
         if k == 0:
-            print(f"warm-up run (includes any numba compilation): {dt:.1f} s; numba "
-                  f"threading layer {numba.threading_layer()}, {numba.get_num_threads()} "
-                  f"threads")
+            print(f"warm-up run (includes any numba compilation): {dt:.1f} s; "
+                  f"{numba.get_num_threads()} threads (reachmap._rows.run_rows)")
         else:
             times.append(dt)
             print(f"run {k}: {dt:.1f} s")

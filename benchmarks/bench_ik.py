@@ -89,7 +89,7 @@ def main() -> None:
     print(f"  python loop over pinocchio : {cp:10.0f} solves/s per core   (success {okp:.1%})")
     print(f"  compiled (numba, 1 thread) : {c1:10.0f} solves/s per core   (success {okc:.1%})")
     print(f"  compiled (numba, {numba.config.NUMBA_NUM_THREADS} threads): {c2:10.0f} solves/s"
-          f"   ({numba.threading_layer()} threading layer)")
+          "   (Python threads, reachmap._rows.run_rows)")
     print(f"  ratio compiled/python per core: {c1 / cp:.1f}x   (same-outcome agreement "
           f"{agree:.1%} on {m} targets)")
 

@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from reachmap.planning import CapmPlanner, MPOIModel  # noqa: E402
-from reachmap.planning.expectation import p_batch  # noqa: E402
+from reachmap.planning.expectation import _p_batch  # noqa: E402
 from reachmap.planning.regions import MapRegions, Regions  # noqa: E402
 from reachmap.planning.study import (  # noqa: E402
     StudyConfig,
@@ -49,7 +49,7 @@ def lookups_per_second(regions: Regions, threads: int, repeats: int = 7) -> floa
     old = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        kern = p_batch
+        kern = _p_batch
         kern(spec, poses[:16], 0.0, 0.0, nodes)
         rates = []
         for _ in range(repeats):
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         cases.append(("synthetic map", MapRegions(synthetic_reach_map())))
     report: dict[str, dict[str, float]] = {}
     print(f"machine: {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.1f}, "
-          f"numba {numba.__version__} ({numba.config.THREADING_LAYER} layer)")
+          f"numba {numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads (run_rows)")
     for name, reg in cases:
         r1 = lookups_per_second(reg, 1)
         rn = lookups_per_second(reg, numba.config.NUMBA_NUM_THREADS)

@@ -50,7 +50,7 @@ def kernel_modules(pkg_dir: Path) -> tuple[str, ...]:
     * a module that calls one on a function: a decorator factory, which decides how the
       kernels compile (reachmap has none now; the planner's ``twin`` was one);
     * a module with a decorator named after a top-level function or class of such a
-      factory module (``@twin(256)``).
+      factory module (e.g. ``@factory(256)``).
 
     Comment lines are ignored; a docstring that shows such a call counts (harmless: the
     module's edits then also refresh the caches).

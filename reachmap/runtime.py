@@ -4,8 +4,9 @@
 caches of the package are removed when a kernel source changed (:mod:`reachmap._jitcache`:
 numba does not notice a changed callee in another file), wherever numba keeps them
 (``__pycache__``, ``NUMBA_CACHE_DIR``, the user-wide folder). It sets no environment
-variable and loads no library: numba's threading layer is not used (every batch kernel is
-serial and releases the GIL; :func:`reachmap._rows.run_rows` runs it on Python threads).
+variable and loads no library. No kernel uses numba's parallel threading layer (every batch
+kernel is serial and releases the GIL; :func:`reachmap._rows.run_rows` runs it on Python
+threads); numba still starts that layer when its thread count is first read.
 
 The CLI calls it before any command runs; the public functions that run kernels
 (:func:`reachmap.builder.build_maps`, the IK wrappers, the planners) call it too, so a

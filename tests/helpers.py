@@ -44,3 +44,30 @@ TORCH_IN_LEG = [
     ("front_right_lower_leg_0", [-1.9393995971079856, 2.8304165128157726, -1.1843105906627296,
                                  0.3424515967360169, 0.017714345449414408, 1.6068849813167665]),
 ]
+
+
+_SENTINEL = 12345.678
+
+
+def rows_in_pieces(kernel, args: tuple, outs: tuple, pieces: int = 7) -> tuple:
+    """Run a ``kernel(first, step, *args, *outs)`` batch kernel (reachmap._rows.run_rows'
+    contract) as ``pieces`` interleaved pieces, in this thread, on outputs filled with a
+    sentinel (bool outputs: both False and True), and check it against one call over all
+    rows: every row written, the same bits. ``outs`` are templates (their shapes and
+    dtypes); returns the outputs."""
+    def filled(fill_bool: bool) -> tuple:
+        return tuple(np.full(o.shape, fill_bool if o.dtype == np.bool_ else _SENTINEL,
+                             dtype=o.dtype) for o in outs)
+
+    whole = filled(False)
+    kernel(0, 1, *args, *whole)
+    for fill in (False, True):
+        part = filled(fill)
+        for p in range(pieces):
+            kernel(p, pieces, *args, *part)
+        for a, b in zip(whole, part, strict=True):
+            assert np.array_equal(a, b, equal_nan=True), "a piece missed or changed rows"
+    for a in whole:
+        if a.dtype != np.bool_:
+            assert not np.any(a == _SENTINEL), "a row was never written"
+    return whole

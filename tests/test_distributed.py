@@ -91,15 +91,25 @@ def test_threads_per_worker_only_with_a_local_cluster(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         _main.main(["build", "--threads-per-worker", "0", "--workers", "1"])
     assert e.value.code == 2
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('robot = "spot_z1"\nresolution = 0.2\nr = [0.25]\n[grid]\n'
+                     '"tool.length" = [0.2]\n')
+    assert _main.main(["sweep", str(sweep), "--out", str(tmp_path / "o"),
+                       "--threads-per-worker", "1", "--no-progress"]) == 2
+    err = capsys.readouterr()
+    assert "--threads-per-worker" in err.err and "sweep" not in err.out  # before the file
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.slow
 def test_threads_per_worker_reach_the_local_workers():
     pytest.importorskip("distributed")
     from reachmap.builder.distributed import local_cluster_threads, open_client
+    from reachmap.builder.jobs import _worker_threads
 
     with open_client(workers=1, threads=1) as c:
         assert list(c.nthreads().values()) == [1]
+        assert c.submit(_worker_threads, pure=False).result() == 1  # what a part's numba gets
     with open_client(workers=1) as c:  # default: the cores shared out
         assert list(c.nthreads().values()) == [local_cluster_threads(1)]
 

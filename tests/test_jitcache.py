@@ -57,7 +57,7 @@ def test_every_kernel_module_is_found():
 
 
 def test_a_factory_and_the_modules_it_decorates_are_found(tmp_path):
-    """A decorator that builds cached dispatchers (like planning/_jit.py's twin) makes its
+    """A decorator that builds cached dispatchers (as the planner's former ``twin``) makes its
     module and every module it decorates kernel modules, even without numba imported."""
     (tmp_path / "_jit.py").write_text(
         "from numba import njit\n\ndef twin(n):\n    def deco(f):\n"

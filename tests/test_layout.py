@@ -74,27 +74,41 @@ def test_dependencies_point_one_way(layer):
             parts = mod.split(".")
             if parts[0] != "reachmap" or len(parts) < 2 or mod == "reachmap":
                 continue
-            assert parts[1] in allowed | {"_jitcache", "_threads", "_arraycopy", "_rows"}, (
+            assert parts[1] in allowed | {"_jitcache", "_arraycopy", "_rows"}, (
                 f"{path.relative_to(REPO)} imports {mod}")
 
 
+def _targets(node: ast.AST) -> list[ast.expr]:
+    """The assigned expressions of an assignment (tuple targets unpacked)."""
+    if isinstance(node, ast.Assign):
+        out: list[ast.expr] = []
+        for t in node.targets:
+            out.extend(t.elts if isinstance(t, ast.Tuple) else [t])
+        return out
+    if isinstance(node, ast.AugAssign):
+        return [node.target]
+    return []
+
 
 def _array_slice_assignments(source: str) -> list[str]:
-    """``x[..., :] = <not a number>`` inside numba-decorated functions of ``source``, as
-    ``"LINE: statement"``."""
+    """Slice assignments ``x[..., :] = <not a number>`` (also augmented, also in a tuple
+    of targets) inside numba-decorated functions of ``source``, as ``"LINE: statement"``.
+    A row assignment ``x[i] = row`` compiles the same error path but cannot be told from a
+    scalar one without types: not found here."""
     out = []
     for fn in ast.walk(ast.parse(source)):
         if not isinstance(fn, ast.FunctionDef) or not any(
                 "jit" in ast.unparse(d) for d in fn.decorator_list):
             continue
         for node in ast.walk(fn):
-            if not (isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Subscript)):
-                continue
-            if not any(isinstance(x, ast.Slice) for x in ast.walk(node.targets[0].slice)):
+            sliced = [t for t in _targets(node) if isinstance(t, ast.Subscript)
+                      and any(isinstance(x, ast.Slice) for x in ast.walk(t.slice))]
+            if not sliced:
                 continue
             v = node.value.operand if isinstance(node.value, ast.UnaryOp) else node.value
-            number = isinstance(v, ast.Constant) or ast.unparse(v) in ("np.nan", "np.inf")
-            if not number:
+            values = v.elts if isinstance(v, ast.Tuple) else [v]
+            if not all(isinstance(x, ast.Constant) or ast.unparse(x) in ("np.nan", "np.inf")
+                       for x in values):
                 out.append(f"{node.lineno}: {ast.unparse(node)}")
     return out
 
@@ -110,6 +124,30 @@ def test_kernels_copy_vectors_without_slice_assignment():
 
 def test_slice_assignment_scan_can_fail():
     src = ("import numba\n@numba.njit(cache=True)\ndef f(a, b):\n    a[:] = b\n"
-           "    a[1:] = 0.0\n    a[:2] = -np.inf\n    a[0] = b[0]\n\ndef g(a, b):\n"
-           "    a[:] = b\n")
-    assert _array_slice_assignments(src) == ["4: a[:] = b"]
+           "    a[1:] = 0.0\n    a[:2] = -np.inf\n    a[0] = b[0]\n    a[:] += b\n"
+           "    a[:1], b[0] = b, 1.0\n\ndef g(a, b):\n    a[:] = b\n")
+    assert _array_slice_assignments(src) == ["4: a[:] = b", "8: a[:] += b",
+                                             "9: a[:1], b[0] = (b, 1.0)"]
+
+
+def _parallel_kernels(source: str) -> list[str]:
+    """numba ``parallel=True`` decorators and ``prange`` loops in ``source``."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.keyword) and node.arg == "parallel" and \
+                isinstance(node.value, ast.Constant) and node.value.value is True:
+            out.append(f"{node.value.lineno}: parallel=True")
+        elif isinstance(node, ast.Call) and ast.unparse(node.func).endswith("prange"):
+            out.append(f"{node.lineno}: {ast.unparse(node)}")
+    return out
+
+
+def test_no_kernel_uses_numbas_parallel_threading_layer():
+    """Batch kernels are serial and nogil, run by reachmap._rows.run_rows: a prange kernel
+    compiles twice (about 30 s more on first use) and needs a threading layer."""
+    found = [f"{p.relative_to(REPO)}:{hit}" for p in sorted(PKG.rglob("*.py"))
+             for hit in _parallel_kernels(p.read_text())]
+    assert not found, found
+    assert sorted(_parallel_kernels("@nb.njit(parallel=True)\ndef f(n):\n    for i in "
+                                    "nb.prange(n):\n        pass\n")) == [
+        "1: parallel=True", "3: nb.prange(n)"]

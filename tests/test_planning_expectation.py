@@ -144,7 +144,7 @@ def test_p_batch_on_one_and_two_threads_is_identical(smap: MapRegions) -> None:
     a small batch (one thread) the same bits as its rows in a large one."""
     import numba
 
-    from reachmap.planning.expectation import p_batch
+    from reachmap.planning.expectation import _p_batch
 
     rng = np.random.default_rng(5)
     poses = np.ascontiguousarray(np.column_stack([rng.uniform(-1, 1, (700, 2)),
@@ -155,12 +155,18 @@ def test_p_batch_on_one_and_two_threads_is_identical(smap: MapRegions) -> None:
             u = model.nodes(0.25)
             try:
                 numba.set_num_threads(1)
-                one = p_batch(spec, poses, 0.1, -0.2, u)
+                one = _p_batch(spec, poses, 0.1, -0.2, u)
                 numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-                two = p_batch(spec, poses, 0.1, -0.2, u)
+                two = _p_batch(spec, poses, 0.1, -0.2, u)
             finally:
                 numba.set_num_threads(old)
             assert np.array_equal(one, two) and 0.0 < one.mean() < 1.0
+            from helpers import rows_in_pieces
+
+            from reachmap.planning.expectation import _p_rows
+
+            got = rows_in_pieces(_p_rows, (spec, poses, 0.1, -0.2, u), (one,))[0]
+            assert np.array_equal(got, one)
             small = probability_reference(spec, poses[:5], [0.1, -0.2, 0.25], model)
             assert np.array_equal(small, one[:5])
 

@@ -320,8 +320,10 @@ def _same(a, b) -> bool:
 
 def test_batch_kernels_give_the_same_bits_on_one_and_two_threads(synth_map: ReachMap) -> None:
     """Each batch kernel runs its rows in pieces on threads (reachmap._rows.run_rows): the
-    results do not depend on the thread count, and a batch's rows equal those of a batch of
-    one start (run in this thread alone)."""
+    results do not depend on the thread count, every row is written whatever the pieces
+    (helpers.rows_in_pieces), and a batch's rows equal those of a batch of one start."""
+    from helpers import rows_in_pieces
+
     from reachmap.planning import _search as ks
 
     reg = MapRegions(synth_map)
@@ -341,12 +343,14 @@ def test_batch_kernels_give_the_same_bits_on_one_and_two_threads(synth_map: Reac
             assert one[3].any()
             single = ks.fast_two_leg_batch(starts[7:8], *args[1:])
             assert _same([o[7:8] for o in one], single)
+            assert _same(one, rows_in_pieces(ks._fast_rows, args, one))
             for power, beta in ((1, 0.0), (2, 0.4)):
                 args = (starts[:40], end, 0.1, -0.05, forced, not forced, spec, pb, enc, yaws,
                         True, 0.01, rmin, rmax, power, beta, 2.0, 1e-3, forced)
                 one = _on_threads(1, ks.two_leg_batch, *args)
                 assert _same(one, _on_threads(2, ks.two_leg_batch, *args))
                 assert np.isfinite(one[0]).any()
+                assert _same(one, rows_in_pieces(ks._two_leg_rows, args, one))
     pts = np.ascontiguousarray(rng.uniform(-1, 1, (6000, 2)))  # > 2 pieces of rows
     pv = rng.uniform(0, 1, 6000)
     x0, xm = np.array([-1.5, 0.3, 0.4]), np.array([1.6, -0.2, -1.0])
@@ -355,12 +359,15 @@ def test_batch_kernels_give_the_same_bits_on_one_and_two_threads(synth_map: Reac
                 use_p, 0.0, 0.0, fr)
         one = _on_threads(1, ks.lower_bounds, *args)
         assert _same(one, _on_threads(2, ks.lower_bounds, *args))
+        assert _same(one, rows_in_pieces(ks._lower_bounds_rows, args, one))
         c0, cu = (np.ascontiguousarray(v.ravel()) for v in one[1:])
         idx = rng.permutation(len(c0))[:3000].astype(np.int64)
         args = (idx, pts, pv, yaws, c0, cu, 0.05, 0.1, xm, use_p, beta, 2.0, rmin, rmax, True)
         t1 = _on_threads(1, ks.tight_lower_bounds, *args)
         assert np.array_equal(t1, _on_threads(2, ks.tight_lower_bounds, *args))
         assert np.isfinite(t1).any()
+        kargs = (*args[:-1], 0.0)  # end_free=True: the kernel's end_move 0
+        assert np.array_equal(t1, rows_in_pieces(ks._tlb_rows, kargs, (t1,))[0])
 
 
 def test_refinement_points_are_those_of_the_full_test() -> None:

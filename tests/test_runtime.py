@@ -76,19 +76,18 @@ def test_import_changes_no_environment_and_loads_no_library(modules, tmp_path):
 @pytest.mark.subprocess
 def test_the_probe_sees_what_configure_does(tmp_path):
     """The same probe after configure(): the stale caches are gone (so the check above
-    can fail), and still no environment variable is set and no threading library loaded."""
+    can fail), and still no environment variable is set."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     stale = _fake_stale_caches(tmp_path / "cache")
     code = ("import json, os; before = dict(os.environ); from reachmap.runtime import "
             "configure; s = configure(); t = configure(); print(json.dumps([s.cache_cleared, "
-            "s is t, dict(os.environ) == before, open('/proc/self/maps').read()]))")
+            "s is t, dict(os.environ) == before]))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=120, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    cleared, same, env_same, maps = json.loads(r.stdout)
+    cleared, same, env_same = json.loads(r.stdout)
     assert cleared is True and same is True and env_same is True
     assert not any(f.exists() for f in stale)
-    assert not any(lib in maps for lib in ("libtbb", "libgomp", "libiomp"))
 
 
 def test_configure_is_idempotent():

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from reachmap._rows import run_rows
 from reachmap.builder._config import BuildConfig
 from reachmap.constraints.nsv import _area_ratio
 from reachmap.errors import ReachmapError
@@ -18,12 +19,19 @@ from reachmap.model.kinematics import fk_batch
 from reachmap.model.robot import RobotModel
 
 
-@nb.njit(cache=True, parallel=True)
-def _ratio_batch(T, pts, r, fx, fy, cx, cy, w, h):
-    n = T.shape[0]
-    out = np.empty(n)
-    for i in nb.prange(n):
+@nb.njit(cache=True, nogil=True)
+def _ratio_rows(first, step, T, pts, r, fx, fy, cx, cy, w, h, out):
+    """Normalised image area of the disc of radius r [m] at pts[i] (n, 2) [m] seen from the
+    camera poses T[i] (n, 4, 4), rows i = first, first + step, ...; writes out (n,)."""
+    for i in range(first, T.shape[0], step):
         out[i] = _area_ratio(T[i], fx, fy, cx, cy, w, h, pts[i, 0], pts[i, 1], r)
+
+
+def _ratio_batch(T: np.ndarray, pts: np.ndarray, r: float, fx: float, fy: float, cx: float,
+                 cy: float, w: float, h: float) -> np.ndarray:
+    """:func:`_ratio_rows` over every row on numba's thread count; returns (n,)."""
+    out = np.empty(T.shape[0])
+    run_rows(_ratio_rows, (T, pts, r, fx, fy, cx, cy, w, h, out), T.shape[0], min_rows=256)
     return out
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 from reachmap.errors import ConfigError, ReachmapError
 
-__all__ = ["local_cluster_threads", "open_client"]
+__all__ = ["check_cluster_options", "local_cluster_threads", "open_client"]
 
 INSTALL_HINT = 'pip install "reachmap[distributed]"'
 
@@ -39,6 +39,27 @@ def local_cluster_threads(workers: int, cpus: int | None = None) -> int:
     return max(1, int(n or 1) // max(1, workers))
 
 
+def check_cluster_options(workers: int | None = None, scheduler: str | None = None,
+                          threads: int | None = None) -> None:
+    """Check the options of :func:`open_client` before anything is started or read.
+
+    Raises:
+        ConfigError: ``workers`` and ``scheduler`` both given, ``workers`` < 1, ``threads``
+            < 1, or ``threads`` without ``workers``.
+    """
+    if workers is not None and scheduler is not None:
+        raise ConfigError("give --workers N (a local cluster) or --scheduler ADDR (an "
+                          "existing one), not both")
+    if threads is not None and workers is None:
+        raise ConfigError("--threads-per-worker sets the workers of a local cluster: give "
+                          "it with --workers N (an existing cluster's workers have their "
+                          "own --nthreads)")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    if threads is not None and threads < 1:
+        raise ConfigError(f"threads per worker must be at least 1, got {threads}")
+
+
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None,
                 timeout: float = 30.0, threads: int | None = None) -> Iterator[Any]:
@@ -55,16 +76,10 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
             :func:`local_cluster_threads`: the cores shared out).
 
     Raises:
-        ConfigError: both given, ``workers`` < 1, or ``threads`` without ``workers``.
+        ConfigError: see :func:`check_cluster_options`.
         ReachmapError: Dask missing, or the scheduler cannot be reached.
     """
-    if workers is not None and scheduler is not None:
-        raise ConfigError("give --workers N (a local cluster) or --scheduler ADDR (an "
-                          "existing one), not both")
-    if threads is not None and workers is None:
-        raise ConfigError("--threads-per-worker sets the workers of a local cluster: give "
-                          "it with --workers N (an existing cluster's workers have their "
-                          "own --nthreads)")
+    check_cluster_options(workers, scheduler, threads)
     if workers is None and scheduler is None:
         yield None
         return
@@ -81,10 +96,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         finally:
             client.close()
         return
-    if workers is None or workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
-    if threads is not None and threads < 1:
-        raise ConfigError(f"threads per worker must be at least 1, got {threads}")
+    assert workers is not None
     cluster = dd.LocalCluster(
         n_workers=workers, threads_per_worker=threads or local_cluster_threads(workers),
         processes=True, dashboard_address=None, silence_logs=logging.ERROR)

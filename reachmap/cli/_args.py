@@ -161,9 +161,10 @@ def positive_int(text: str) -> int:
 def add_threads_option(parser: argparse.ArgumentParser) -> None:
     """``--threads-per-worker T`` of the commands that start a local Dask cluster."""
     parser.add_argument("--threads-per-worker", type=positive_int, metavar="T",
-                        help="numba threads of each local worker (default: the cores shared "
-                             "out, so --workers 1 uses every core; 1: one core per worker, "
-                             "the Dask worker's --nthreads 1)")
+                        help="with --workers only: numba threads of each local worker (at "
+                             "most the cores; default: the cores shared out, cores // N, so "
+                             "--workers 1 uses every core; 1: one core per worker, as "
+                             "dask worker --nthreads 1)")
 
 
 def writable_target(path: Path, suffixes: tuple[str, ...] | None = (".h5", ".hdf5")) -> None:

@@ -55,11 +55,12 @@ def build_command_map(robot: str, out: Path, resolution: float | None = None,
         threads: numba threads of each local worker (None: the cores shared out).
     """
     from reachmap.builder import BuildConfig, build_map_file
-    from reachmap.builder.distributed import open_client
+    from reachmap.builder.distributed import check_cluster_options, open_client
     from reachmap.builder.jobs import check_heights
     from reachmap.config import GridConfig
     from reachmap.model.registry import read_robot
 
+    check_cluster_options(workers, scheduler, threads)
     writable_target(out)
     resolution, r_min, r_max, r_step = (
         record_default(GridConfig, k) if v is None else v

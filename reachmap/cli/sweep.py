@@ -19,9 +19,10 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     """``reachmap sweep``: parse the sweep file, build the missing designs (serially here,
     or on a Dask cluster), print the summary table. Exit 0 when every design is built, 1
     when some failed (their rows say why; the others are built), 2 on a bad sweep file."""
-    from reachmap.builder.distributed import open_client
+    from reachmap.builder.distributed import check_cluster_options, open_client
     from reachmap.sweep import load_sweep, run_sweep, summary_table
 
+    check_cluster_options(a.workers, a.scheduler, a.threads_per_worker)
     if not str(a.out).strip():
         raise InputError("--out: empty path")
     out = Path(a.out)

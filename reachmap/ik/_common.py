@@ -41,7 +41,7 @@ from reachmap.model.robot import RobotModel
 __all__ = ["CHUNK"]
 
 # kept for callers of the former prange kernels' chunk size; the batch kernels now take
-# interleaved pieces (reachmap.model.kinematics.run_rows)
+# interleaved pieces (reachmap._rows.run_rows)
 CHUNK = 1
 
 

@@ -19,7 +19,7 @@ import numba as nb
 import numpy as np
 import pinocchio as pin
 
-from reachmap._rows import run_rows  # noqa: F401 - re-exported (the batch kernels' driver)
+from reachmap._rows import run_rows
 from reachmap.errors import FrameNotFound, InputError, RobotModelError
 from reachmap.runtime import configure
 

@@ -533,7 +533,7 @@ def two_leg_all(start: np.ndarray, end: np.ndarray, tx: float, ty: float, forced
 @njit(cache=True, inline="always")
 def _lower_bounds_row(i, pts, pvals, tx, ty, x0, xm, use_p, power, gamma, rmin, rmax,
                       end_move, dlm, cy, sy, r0, rm, rl, fx, fy, fr, lb, c0, cu):
-    """Row i of :func:`_lower_bounds_kernel` (all yaws of point i); writes lb, c0, cu."""
+    """Row i of :func:`_lower_bounds_rows` (all yaws of point i); writes lb, c0, cu."""
     px = pts[i, 0]
     py = pts[i, 1]
     for j in range(cy.shape[0]):

@@ -16,7 +16,7 @@ Evaluators
   MPOI distribution, a Vogel (golden-angle) spiral mapped through the exact inverse radial
   CDF: ``s_k = F^-1((k + 1/2) / n)``, ``theta_k = k * 2.39996...``. ``p`` is the fraction
   of nodes whose ``X_w + u_k`` is in R_m; the numba kernel runs over the poses on numba's
-  thread count (:func:`p_batch`).
+  thread count (:func:`_p_batch`).
   With the default 4096 nodes its error against the exact value is below 0.003 for the
   truncated model and 0.0045 for the untruncated one (measured maxima 0.0024 and 0.0031 on
   ring regions against :func:`ring_probability_exact` over 2000 random configurations;
@@ -181,11 +181,12 @@ def _p_rows(first: int, step: int, spec: tuple, poses: np.ndarray, tx: float, ty
         out[k] = _p_one(spec, poses[k, 0], poses[k, 1], poses[k, 2], tx, ty, nodes)
 
 
-def p_batch(spec: tuple, poses: np.ndarray, tx: float, ty: float,
+def _p_batch(spec: tuple, poses: np.ndarray, tx: float, ty: float,
             nodes: np.ndarray) -> np.ndarray:
-    """p for each pose (n, 3) [m, m, rad] (checked, C-contiguous float64) of the TROI
-    centre (tx, ty) [m] and the nodes u_k (m, 2) [m], on numba's thread count
-    (:func:`reachmap._rows.run_rows`); returns (n,)."""
+    """p for each pose (n, 3) [m, m, rad] of the TROI centre (tx, ty) [m] and the nodes
+    u_k (k, 2) [m], on numba's thread count (:func:`reachmap._rows.run_rows`); returns
+    (n,). Unchecked: the poses must come from :func:`check_poses` and the nodes be a
+    C-contiguous float64 (k, 2) array (:func:`probability_reference` does both)."""
     out = np.empty(poses.shape[0])
     run_rows(_p_rows, (spec, poses, tx, ty, nodes, out), poses.shape[0], min_rows=8)
     return out
@@ -231,7 +232,7 @@ def probability_reference(spec: tuple, body_poses: np.ndarray, troi: np.ndarray,
     p = check_poses(body_poses)
     tx, ty, r = check_troi(troi)
     u = model.nodes(r) if nodes is None else np.ascontiguousarray(nodes, dtype=np.float64)
-    return p_batch(spec, p, tx, ty, u)
+    return _p_batch(spec, p, tx, ty, u)
 
 
 # ----------------------------------------------------------------------------- rings

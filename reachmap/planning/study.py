@@ -420,8 +420,8 @@ def run_study(regions: Regions, cfg: StudyConfig | None = None,
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        # spawned (not forked) workers: OpenMP, used by numba's parallel kernels, is not
-        # fork-safe once the parent has used it
+        # spawned (not forked) workers: numba's threading layer (started by
+        # numba.get_num_threads) and run_rows' thread pool are not fork-safe
         cuts = np.linspace(0, n, 4 * workers + 1).astype(int)
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
                                  initializer=_worker_init, initargs=(payload,)) as ex:
