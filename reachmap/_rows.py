@@ -48,7 +48,8 @@ def run_rows(kernel, args: tuple, n: int, min_rows: int = 1) -> None:
     step, ... < n, so Python threads run it in parallel: the batch is cut into
     interleaved pieces (at most ``_PIECES_PER_THREAD`` per thread, each of at least
     ``min_rows`` rows) that the threads (this one included) take in turn until none is
-    left.
+    left. After an exception in a piece (or Ctrl-C in this thread) no thread takes another
+    piece; the first exception of this thread, else of a pool thread, is raised.
 
     Args:
         kernel: ``kernel(first, step, *args)``, a numba kernel compiled with ``nogil=True``.
@@ -63,18 +64,24 @@ def run_rows(kernel, args: tuple, n: int, min_rows: int = 1) -> None:
         kernel(0, 1, *args)
         return
     nxt = itertools.count()  # next() is atomic under the GIL
+    stop = threading.Event()  # an error or Ctrl-C anywhere: no thread takes another piece
 
     def work() -> None:
-        while True:
+        while not stop.is_set():
             p = next(nxt)
             if p >= pieces:
                 return
-            kernel(p, pieces, *args)
+            try:
+                kernel(p, pieces, *args)
+            except BaseException:
+                stop.set()
+                raise
 
     futures = [_pool(nt - 1).submit(work) for _ in range(nt - 1)]
     try:
         work()
     except BaseException:  # Ctrl-C (or an error) here: let the threads end, keep this one
+        stop.set()
         for f in futures:
             try:
                 f.result()

@@ -56,13 +56,20 @@ def test_small_batches_run_in_the_calling_thread():
     assert len(big) > 1 and all(c[1] == len(big) for c in big)
 
 
-def test_an_error_in_a_piece_reaches_the_caller():
-    def kernel(first: int, step: int) -> None:
-        if first == 1:
-            raise ValueError("piece 1")
+def test_an_error_in_a_piece_reaches_the_caller_and_stops_the_batch():
+    import time
 
-    with pytest.raises(ValueError, match="piece 1"):
+    done = []
+
+    def kernel(first: int, step: int) -> None:
+        if first == 0:
+            raise ValueError("piece 0")
+        time.sleep(0.05)
+        done.append(first)
+
+    with pytest.raises(ValueError, match="piece 0"):
         _on_threads(TWO, run_rows, kernel, (), 100)
+    assert len(done) <= 2  # of 7 other pieces: at most the one running when it failed
 
 
 def test_ik_results_do_not_depend_on_the_thread_count(spot):
