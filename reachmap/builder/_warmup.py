@@ -1,7 +1,7 @@
 """Compile the R_o kernels in a second process while the build compiles the others.
 
 numba compiles one kernel at a time in a process (its compiler holds a lock), and a build
-with an empty cache spends about a minute of CPU compiling three kernel families: the
+with an empty cache spends about 50 s of CPU compiling three kernel families: the
 forward sampling's (needed first), the R_m solver's (after the sampling) and the R_o
 solver's (after the R_m flood). On a machine with a second core, :func:`start_warmup`
 runs ``python -m reachmap.builder._warmup`` beside the build: it compiles the R_o solver

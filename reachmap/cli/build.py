@@ -129,7 +129,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
     if not path.exists():  # a missing file only: an existing map is never rebuilt here
         status(f"{path} not found: building the default {DEFAULT_ROBOT} maps (1 cm cells, "
                "r = 0.20..0.30 m; about 2.5-3 min on 2 cores with numba's cache warm, "
-               "about 4 min the first time, when numba compiles the kernels)", narrate=True)
+               "about 3.5 min the first time, when numba compiles the kernels)", narrate=True)
         build_command_map(DEFAULT_ROBOT, path, quiet=False)
     t = time.perf_counter()
     status(f"loading the map {path} ({path.stat().st_size / 1e6:.0f} MB) ...", narrate=True)

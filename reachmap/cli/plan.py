@@ -349,7 +349,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if id(regions) not in planners:
             planners[id(regions)] = make_planner(args.algorithm, regions, cost=cost, mpoi=mpoi)
         per_troi.append(planners[id(regions)])  # TROIs of one layer share its planner
-    status("planning (the first run compiles the planner's kernels, about a minute) ...")
+    status("planning (the first run compiles the planner's kernels, 10-20 s) ...")
     plans = plan_layers(per_troi, start, np.array(trois)[:, :3], end)
     dicts = [p.to_json_dict() for p in plans]
     for d, t in zip(dicts, trois, strict=True):
@@ -470,7 +470,7 @@ def example_plan_text(reach_map: Any,
     """
     say = progress or (lambda _line: None)
     say("planning the example with the three planners (numba loads their kernels from its "
-        "cache in a few seconds; the first run compiles them, about a minute) ...")
+        "cache in a few seconds; the first run compiles them, 10-20 s) ...")
     t0 = time.perf_counter()
     import numpy as np
 
