@@ -207,9 +207,9 @@ def _write_text(path: Path, text: str) -> None:
         raise InputError(f"cannot write {path}: {err.strerror or err}") from None
 
 
-def _write_json(path: str, obj: Any) -> None:
-    """Write JSON atomically (:func:`_write_text`)."""
-    _write_text(_check_out(path), json.dumps(obj, indent=2))
+def _write_json(path: Path, obj: Any) -> None:
+    """Write JSON atomically (:func:`_write_text`) to a path :func:`_check_out` passed."""
+    _write_text(path, json.dumps(obj, indent=2))
 
 
 def _plan_text(d: dict[str, Any]) -> str:
@@ -241,14 +241,13 @@ def _plan_text(d: dict[str, Any]) -> str:
 
 def cmd_field_plan(a: argparse.Namespace) -> int:
     """``reachmap field plan``: the plan as text or the JSON contract (docs/field.md)."""
-    if a.out:
-        _check_out(a.out)
+    out = _check_out(a.out) if a.out else None
     planner, fld, starts, ends = _setup(a)
     plan = planner.plan(fld, starts, ends, robots=a.robots, makespan=a.makespan,
                         baseline=not a.no_baseline)
     d = plan.to_json_dict()
-    if a.out:
-        _write_json(a.out, d)
+    if out is not None:
+        _write_json(out, d)
     print(json.dumps(d, indent=2) if a.json else _plan_text(d))
     return 0
 
@@ -360,10 +359,11 @@ def cmd_field_study(a: argparse.Namespace) -> int:
     except ConfigError as err:
         raise InputError(str(err)) from None
     out_dir = Path(a.out) if a.out else Path(".")
+    study_json = out_dir / "study.json"
     if a.out:
         if out_dir.exists() and not out_dir.is_dir():
             raise InputError(f"--out {out_dir} is a file, not a folder")
-        _check_out(str(out_dir / "study.json"))
+        _check_out(str(study_json))
     regions = _regions(a)
     from reachmap.planning.study import auto_workers
 
@@ -378,7 +378,7 @@ def cmd_field_study(a: argparse.Namespace) -> int:
     label = res.verifier
     out = res.to_json()
     if a.out:
-        _write_json(str(out_dir / "study.json"), out)
+        _write_json(study_json, out)
         _write_text(out_dir / "table.txt", res.table() + "\n")
     if a.json:
         print(json.dumps(out, indent=2))
